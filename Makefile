@@ -1,0 +1,41 @@
+# TS-Rep framework. `make help` lists the targets.
+PYTHON ?= python3
+VENV   ?= .venv
+TORCH  ?= torch==2.13.0
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: help install train test test-slow bench lint data clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml Makefile
+	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --upgrade pip
+	$(BIN)/pip install "$(TORCH)"
+	$(BIN)/pip install -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)  ## create .venv and install everything (TORCH=... picks the torch build; default CPU 2.13.0)
+
+train: $(STAMP)  ## train TS-Rep on the bundled default data (BasicMotions) and score it
+	$(BIN)/python -m src.train $(ARGS)
+
+test: $(STAMP)  ## run the test suite (under 10 minutes on 2 cores)
+	$(BIN)/python -m pytest $(ARGS)
+
+test-slow: $(STAMP)  ## run the long real-data tests too
+	$(BIN)/python -m pytest -m slow $(ARGS)
+
+bench: $(STAMP)  ## time training steps and encoding against the reference formulation
+	$(BIN)/python -m src.bench $(ARGS)
+
+lint: $(STAMP)  ## ruff
+	$(BIN)/ruff check src tests
+
+data: $(STAMP)  ## download a dataset: make data DATASET=<name>
+	$(BIN)/python -m src.data.download $(DATASET)
+
+clean:  ## remove the virtual environment
+	rm -rf $(VENV)

@@ -1,0 +1,1 @@
+"""Datasets: loaders that return `Splits` of `SeriesSet`s, batching and cropping."""

@@ -1,0 +1,144 @@
+"""In-memory labelled sets of multivariate, varying-length series, validated on construction."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class DataError(ValueError):
+    """Bad input data. The message names the file, the series and the value at fault."""
+
+
+@dataclass
+class SeriesSet:
+    """N multivariate series of possibly different lengths, with optional labels.
+
+    series:      list of N float32 arrays, each (T_i, C), C the same for all, T_i >= 1.
+    labels:      (N,) int64 class indices into `class_names`, or None when unlabelled.
+    class_names: names of the classes, index = label value.
+    source:      where the data came from (file or dataset name), used in error messages.
+    names:       optional per-series identifiers (file path, run id) for error messages.
+    """
+
+    series: list[np.ndarray]
+    labels: np.ndarray | None
+    class_names: list[str]
+    source: str
+    names: list[str] | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.series) == 0:
+            raise DataError(f"{self.source}: no series")
+        if self.names is not None and len(self.names) != len(self.series):
+            raise DataError(f"{self.source}: {len(self.names)} names for {len(self.series)} series")
+        channels = None
+        checked = []
+        for i, s in enumerate(self.series):
+            where = f"{self.source}: series {self.name(i)}"
+            s = np.asarray(s)
+            if s.ndim != 2:
+                raise DataError(f"{where} has shape {s.shape}; expected (T, C)")
+            if not np.issubdtype(s.dtype, np.number):
+                raise DataError(f"{where} is not numeric (dtype {s.dtype})")
+            if s.shape[0] < 1:
+                raise DataError(f"{where} is empty (length 0)")
+            if channels is None:
+                channels = s.shape[1]
+            elif s.shape[1] != channels:
+                raise DataError(
+                    f"{where} has {s.shape[1]} channels; the first series has {channels}"
+                )
+            bad = ~np.isfinite(s)
+            if bad.any():
+                t, c = np.argwhere(bad)[0]
+                raise DataError(
+                    f"{where} holds a non-finite value {s[t, c]} at step {t}, channel {c} "
+                    "(trailing NaN padding is removed by the loaders; NaN inside a series is refused)"
+                )
+            checked.append(np.ascontiguousarray(s, dtype=np.float32))
+        self.series = checked
+        if self.labels is not None:
+            labels = np.asarray(self.labels)
+            if labels.shape != (len(self.series),):
+                raise DataError(
+                    f"{self.source}: {labels.size} labels (shape {labels.shape}) "
+                    f"for {len(self.series)} series"
+                )
+            if labels.size and (labels.min() < 0 or labels.max() >= len(self.class_names)):
+                raise DataError(
+                    f"{self.source}: label values {labels.min()}..{labels.max()} outside "
+                    f"0..{len(self.class_names) - 1} ({len(self.class_names)} class names)"
+                )
+            self.labels = labels.astype(np.int64)
+
+    def name(self, i: int) -> str:
+        """Identifier of series i for messages: its name if known, else its index."""
+        return self.names[i] if self.names is not None else str(i)
+
+    def __len__(self) -> int:
+        return len(self.series)
+
+    @property
+    def n_channels(self) -> int:
+        return self.series[0].shape[1]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(N,) int64 series lengths."""
+        return np.array([s.shape[0] for s in self.series], dtype=np.int64)
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+
+@dataclass
+class Splits:
+    """A dataset's train and evaluation sets, as published, plus what a loader skipped.
+
+    skipped: identifiers of inputs skipped by design (e.g. a run with a missing file);
+             every loader also warns about each one. Counted in metrics.json.
+    """
+
+    train: SeriesSet
+    test: SeriesSet
+    skipped: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.train.n_channels != self.test.n_channels:
+            raise DataError(
+                f"{self.test.source}: test series have {self.test.n_channels} channels, "
+                f"train series ({self.train.source}) have {self.train.n_channels}"
+            )
+
+
+def encode_labels(raw: np.ndarray | list, source: str, classes: list[str] | None = None
+                  ) -> tuple[np.ndarray, list[str]]:
+    """Map raw labels (strings or numbers) to int64 indices.
+
+    classes: the class order to use (e.g. fixed by the train split); by default the sorted
+    unique values of `raw`. A value not in `classes` raises DataError naming it.
+    """
+    raw = np.asarray(raw).astype(str)
+    if classes is None:
+        uniq = np.unique(raw)
+        try:  # numeric class names sort numerically ("2" before "10")
+            uniq = uniq[np.argsort(uniq.astype(float), kind="stable")]
+        except ValueError:
+            pass
+        classes = [str(c) for c in uniq]
+    index = {c: i for i, c in enumerate(classes)}
+    unknown = sorted(set(raw) - set(index))
+    if unknown:
+        raise DataError(f"{source}: labels {unknown[:5]} are not among the classes {classes}")
+    return np.array([index[v] for v in raw], dtype=np.int64), list(classes)
+
+
+def strip_trailing_nan(x: np.ndarray) -> np.ndarray:
+    """Remove trailing all-NaN steps (end padding) of a (T, C) array; NaN inside is kept."""
+    valid = ~np.isnan(x).all(axis=1)
+    if not valid.any():
+        return x[:0]
+    return x[: int(np.nonzero(valid)[0][-1]) + 1]
