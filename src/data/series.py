@@ -142,3 +142,64 @@ def strip_trailing_nan(x: np.ndarray) -> np.ndarray:
     if not valid.any():
         return x[:0]
     return x[: int(np.nonzero(valid)[0][-1]) + 1]
+
+
+class MissingDataError(DataError, FileNotFoundError):
+    """A dataset file is absent. The one-line message names the file and how to get it."""
+
+
+def resolve_class(set: SeriesSet, name: str | int) -> int:
+    """Index of the class called `name` (compared as a string, so YAML `2` matches "2").
+
+    Raises DataError listing the available classes when there is no such class.
+    """
+    names = [str(c) for c in set.class_names]
+    if str(name) not in names:
+        raise DataError(f"{set.source}: no class named {str(name)!r}; the classes are {names}")
+    return names.index(str(name))
+
+
+def check_min_length(set: SeriesSet, min_len: int) -> None:
+    """Raise DataError naming the first series shorter than `min_len` steps, and its length."""
+    lengths = set.lengths
+    short = np.flatnonzero(lengths < min_len)
+    if short.size:
+        i = int(short[0])
+        raise DataError(
+            f"{set.source}: series {set.name(i)} has length {lengths[i]}, shorter than the "
+            f"minimum {min_len} ({short.size} series of {len(set)} are too short)"
+        )
+
+
+def stratified_split(labels: np.ndarray | None, test_fraction: float, seed: int, n: int | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic train/test indices: per class, round(test_fraction * n_class) to test.
+
+    Each class keeps at least one train member. labels None: one random split of `n` items.
+    Returns sorted (train_idx, test_idx) int64 arrays.
+    """
+    if not 0.0 < test_fraction < 1.0:
+        raise DataError(f"test_fraction must lie strictly between 0 and 1, got {test_fraction}")
+    rng = np.random.default_rng(seed)
+    if labels is None:
+        labels = np.zeros(n, dtype=np.int64)
+    labels = np.asarray(labels)
+    test = []
+    for c in np.unique(labels):
+        members = rng.permutation(np.flatnonzero(labels == c))
+        k = min(int(round(test_fraction * members.size)), members.size - 1)
+        test.extend(members[:k].tolist())
+    test_idx = np.sort(np.array(test, dtype=np.int64))
+    train_idx = np.setdiff1d(np.arange(labels.size), test_idx).astype(np.int64)
+    return train_idx, test_idx
+
+
+def subset(set: SeriesSet, idx: np.ndarray, source: str | None = None) -> SeriesSet:
+    """The series `idx` of a set, same classes (so label indices stay comparable)."""
+    return SeriesSet(
+        [set.series[i] for i in idx],
+        None if set.labels is None else set.labels[idx],
+        list(set.class_names),
+        source=source or set.source,
+        names=None if set.names is None else [set.names[i] for i in idx],
+    )

@@ -1,0 +1,10 @@
+run:
+  dir: ${paths.root}/${dataset.name}/${model.name}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}
+sweep:
+  dir: ${paths.root}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+  subdir: ${hydra.job.override_dirname}/seed${seed}
+job:
+  chdir: false
+  config:
+    override_dirname:
+      exclude_keys: [seed]

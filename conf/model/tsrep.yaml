@@ -1,0 +1,36 @@
+# TS-Rep (paper Table 9): causal dilated CNN, adjacent anchor/positive, batch negatives,
+# triplet loss (Eq. 1), nearest-neighbour positive from a bank of train representations.
+defaults:
+  - encoder: causal_cnn
+  - sampler: tsrep
+  - _self_
+
+name: tsrep
+
+loss:
+  _target_: src.losses.triplet.triplet_loss
+  _partial_: true
+
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-3
+  betas: [0.9, 0.999]
+
+bank:
+  enabled: true          # false = the "w/o NN" ablation
+  mode: epoch            # epoch: re-encode the train set at each epoch end (paper); online: per-batch writes (reference)
+  p: 0.6                 # Bernoulli probability of using the nearest neighbour
+  per_sample: false      # false: one draw per batch (reference); true: one per sample
+  warmup_epochs: 30
+  chunk_size: 65536      # bank rows per distance block (bounds search memory)
+
+system:
+  _target_: src.systems.triplet.TripletSystem
+  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  nn_enabled: ${model.bank.enabled}
+  nn_p: ${model.bank.p}
+  nn_per_sample: ${model.bank.per_sample}
+  nn_warmup_epochs: ${model.bank.warmup_epochs}
+  bank_mode: ${model.bank.mode}
+  bank_chunk_size: ${model.bank.chunk_size}

@@ -1,0 +1,22 @@
+"""Refresh the NN bank with the train-set representations at each epoch end."""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+
+from src.callbacks.train_reps import train_representations
+
+
+class BankRefresh(L.Callback):
+    """Epoch-mode bank (the paper's reading): S = train-set representations of the previous
+    epoch. Refreshes are skipped while the bank cannot be read yet (before the warm-up's
+    last epoch), which changes nothing in the training."""
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not pl_module.nn_enabled or pl_module.bank_mode != "epoch":
+            return
+        if trainer.current_epoch + 1 < pl_module.nn_warmup_epochs:
+            return
+        z = train_representations(trainer, pl_module)
+        pl_module.bank.replace_all(torch.from_numpy(z).to(pl_module.bank.values.device))

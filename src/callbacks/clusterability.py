@@ -1,0 +1,45 @@
+"""Score clusterability of the train representations during training and at its end."""
+
+from __future__ import annotations
+
+import time
+
+import lightning as L
+
+from src.callbacks.train_reps import train_representations
+from src.evaluation.cluster import clusterability
+
+
+class Clusterability(L.Callback):
+    """GMM clusterability (NMI, Silhouette, DBI) of the train representations every
+    `every_n_epochs` epochs and at the end of training, logged as cluster/*.
+
+    `final` holds the end-of-training scores; `seconds` the time spent scoring (kept out of
+    the reported training time).
+    """
+
+    def __init__(self, every_n_epochs: int, seed: int):
+        self.every_n_epochs = every_n_epochs
+        self.seed = seed
+        self.final: dict[str, float | None] = {}
+        self.seconds = 0.0
+
+    def score(self, trainer: L.Trainer, pl_module: L.LightningModule) -> dict[str, float | None]:
+        start = time.perf_counter()
+        train = trainer.datamodule.train_set
+        if train.labels is None:
+            return {}
+        z = train_representations(trainer, pl_module)
+        scores = clusterability(z, train.labels, train.n_classes, self.seed)
+        logged = {f"cluster/{k}": v for k, v in scores.items() if v is not None}
+        if trainer.logger is not None:
+            trainer.logger.log_metrics(logged, step=trainer.global_step)
+        self.seconds += time.perf_counter() - start
+        return {f"cluster/{k}": v for k, v in scores.items()}
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if self.every_n_epochs > 0 and (trainer.current_epoch + 1) % self.every_n_epochs == 0:
+            self.score(trainer, pl_module)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self.final = self.score(trainer, pl_module)

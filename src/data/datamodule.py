@@ -1,0 +1,118 @@
+"""LightningDataModule: standardised splits, ragged batching, seeded view sampling."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from src.data.batch import SeriesBatch, pad_series
+from src.data.series import DataError, SeriesSet, Splits
+from src.data.standardise import channel_stats, standardise
+
+
+class _Indices(Dataset):
+    def __init__(self, n: int):
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int) -> int:
+        return i
+
+
+def collate(series_set: SeriesSet, index: list[int]) -> SeriesBatch:
+    """Batch the series at `index` of a set: right zero padding plus lengths."""
+    x, lengths = pad_series([series_set.series[i] for i in index])
+    labels = (torch.as_tensor(series_set.labels[index]) if series_set.labels is not None
+              else torch.full((len(index),), -1, dtype=torch.int64))
+    return SeriesBatch(x=x, lengths=lengths, labels=labels, index=torch.as_tensor(index))
+
+
+class SeriesDataModule(L.LightningDataModule):
+    """Loads a dataset's splits, standardises each channel with train statistics, and serves
+    shuffled training batches turned into views by `view_sampler` (if given).
+
+    Sampling draws from its own torch.Generator seeded with `seed`; its state (and the
+    shuffling generator's) is saved in checkpoints.
+    """
+
+    def __init__(self, loader: Callable[[], Splits], batch_size: int, eval_batch_size: int,
+                 seed: int, standardise: bool = True,
+                 view_sampler: Callable[..., Any] | None = None):
+        super().__init__()
+        self.loader = loader
+        self.batch_size = batch_size
+        self.eval_batch_size = eval_batch_size
+        self.do_standardise = standardise
+        self.view_sampler = view_sampler
+        self.seed = seed
+        self.sample_generator = torch.Generator().manual_seed(seed)
+        self.shuffle_generator = torch.Generator().manual_seed(seed + 1)
+        self.splits: Splits | None = None
+        self.mean: np.ndarray | None = None
+        self.std: np.ndarray | None = None
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.splits is not None:
+            return
+        raw = self.loader()
+        if self.do_standardise:
+            self.mean, self.std = channel_stats(raw.train)
+            raw = Splits(standardise(raw.train, self.mean, self.std),
+                         standardise(raw.test, self.mean, self.std), raw.skipped)
+        self.splits = raw
+        need = getattr(self.view_sampler, "min_length", 1)
+        short = np.nonzero(raw.train.lengths < need)[0]
+        if short.size:
+            i = int(short[0])
+            raise DataError(
+                f"{raw.train.source}: series {raw.train.name(i)} has length "
+                f"{raw.train.lengths[i]}; the view sampler needs at least {need} steps "
+                f"({short.size} series are too short)"
+            )
+        if self.batch_size > len(raw.train):
+            warnings.warn(f"batch_size {self.batch_size} > {len(raw.train)} train series; "
+                          f"using {len(raw.train)}", stacklevel=2)
+            self.batch_size = len(raw.train)
+
+    @property
+    def train_set(self) -> SeriesSet:
+        assert self.splits is not None, "call setup() first"
+        return self.splits.train
+
+    @property
+    def test_set(self) -> SeriesSet:
+        assert self.splits is not None, "call setup() first"
+        return self.splits.test
+
+    @property
+    def n_channels(self) -> int:
+        return self.train_set.n_channels
+
+    def _train_collate(self, index: list[int]) -> Any:
+        batch = collate(self.train_set, index)
+        if self.view_sampler is None:
+            return batch
+        return self.view_sampler(batch, self.sample_generator)
+
+    def train_dataloader(self) -> DataLoader:
+        n = len(self.train_set)
+        # Drop a ragged last batch: a batch of one series has no batch negatives.
+        return DataLoader(_Indices(n), batch_size=self.batch_size, shuffle=True,
+                          drop_last=n > self.batch_size, generator=self.shuffle_generator,
+                          collate_fn=self._train_collate)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"sample_generator": self.sample_generator.get_state(),
+                "shuffle_generator": self.shuffle_generator.get_state()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.sample_generator.set_state(state["sample_generator"])
+        self.shuffle_generator.set_state(state["shuffle_generator"])

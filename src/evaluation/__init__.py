@@ -1,0 +1,1 @@
+"""Downstream evaluation shared by every method: clusterability, anomaly detection, classification."""

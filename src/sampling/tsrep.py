@@ -1,0 +1,65 @@
+"""TS-Rep view sampling (paper §2.2, REFERENCE.md §2): adjacent, non-overlapping anchor and
+positive covering each series; negatives cropped from the other series of the batch."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from src.data.batch import SeriesBatch
+from src.sampling.views import TripletViews, gather_crops
+
+
+def _randint(low: Tensor | int, high: Tensor | int, generator: torch.Generator,
+             size: tuple[int, ...] = ()) -> Tensor:
+    """Uniform integers in [low, high] inclusive (elementwise for tensors)."""
+    low = torch.as_tensor(low)
+    high = torch.as_tensor(high)
+    u = torch.rand(size or low.shape, generator=generator)
+    return low + (u * (high - low + 1).to(u.dtype)).long().clamp(max=high - low)
+
+
+class TSRepSampler:
+    """Crops a SeriesBatch into TS-Rep triplet views.
+
+    One positive length per batch, l_pos ~ U{int(min_frac m), int(max_frac m)}, m the
+    shortest length in the batch (clamped so that anchor and positive keep >= 1 step). Per
+    series the anchor is the prefix or the suffix (fair coin), the positive the adjacent rest.
+    Each series also gives one random window of length l_pos: anchor i's negatives are the
+    windows of all j != i.
+    """
+
+    min_length = 2  # one step of anchor and one of positive
+
+    def __init__(self, min_frac: float, max_frac: float):
+        if not 0.0 < min_frac <= max_frac < 1.0:
+            raise ValueError(f"need 0 < min_frac <= max_frac < 1; got {min_frac}, {max_frac}")
+        self.min_frac = min_frac
+        self.max_frac = max_frac
+
+    def positive_length_range(self, shortest: int) -> tuple[int, int]:
+        """Inclusive bounds of l_pos for a batch whose shortest series has `shortest` steps."""
+        low = max(1, int(self.min_frac * shortest))
+        high = max(low, min(int(self.max_frac * shortest), shortest - 1))
+        return low, high
+
+    def __call__(self, batch: SeriesBatch, generator: torch.Generator) -> TripletViews:
+        b = len(batch)
+        if b < 2:
+            raise ValueError("TS-Rep needs at least 2 series per batch (batch negatives)")
+        lengths = batch.lengths
+        shortest = int(lengths.min())
+        if shortest < self.min_length:
+            raise ValueError(f"series of length {shortest} in the batch; TS-Rep needs >= 2")
+        l_pos = int(_randint(*self.positive_length_range(shortest), generator))
+        anchor_first = torch.rand(b, generator=generator) < 0.5
+        l_anc = lengths - l_pos
+        rows = torch.arange(b)
+        anc_start = torch.where(anchor_first, 0, l_pos)
+        pos_start = torch.where(anchor_first, l_anc, 0)
+        neg_start = _randint(torch.zeros(b, dtype=torch.long), lengths - l_pos, generator)
+        source = torch.cat([rows, rows, rows])
+        start = torch.cat([anc_start, pos_start, neg_start])
+        length = torch.cat([l_anc, torch.full((2 * b,), l_pos)])
+        x = gather_crops(batch.x, source, start, length)
+        return TripletViews(x=x, lengths=length, source=source, start=start, batch=batch)

@@ -1,0 +1,89 @@
+"""The triplet system of TS-Rep and T-Loss: encoder, pure triplet loss, NN positive bank."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import lightning as L
+import torch
+from torch import Tensor, nn
+
+from src.models.bank import NNBank
+from src.sampling.views import TripletViews
+
+
+class TripletSystem(L.LightningModule):
+    """Trains `encoder` on TripletViews with `loss(anchor, positive, negatives)`.
+
+    Nearest-neighbour positive (paper §2.2): from epoch `nn_warmup_epochs` on, with
+    probability `nn_p` (one draw per batch, or per sample when `nn_per_sample`), z_pos is
+    replaced by its L1 nearest neighbour in the bank, excluding the series itself and the
+    rest of the batch; the replacement is a stored, detached vector. bank_mode "epoch": the
+    bank holds the train-set representations of the previous epoch end (refreshed by
+    BankRefresh); "online": the reference's per-batch write of positive-crop representations.
+    """
+
+    def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor, Tensor], Tensor],
+                 optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
+                 nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
+                 bank_chunk_size: int, seed: int):
+        super().__init__()
+        if bank_mode not in ("epoch", "online"):
+            raise ValueError(f"bank mode must be 'epoch' or 'online'; got {bank_mode!r}")
+        self.encoder = encoder
+        self.loss = loss
+        self.optimizer_factory = optimizer
+        self.nn_enabled = nn_enabled
+        self.nn_p = nn_p
+        self.nn_per_sample = nn_per_sample
+        self.nn_warmup_epochs = nn_warmup_epochs
+        self.bank_mode = bank_mode
+        self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size)
+        self.nn_generator = torch.Generator().manual_seed(seed + 2)
+
+    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
+        """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
+        return self.encoder(x, lengths)
+
+    def nn_active(self) -> bool:
+        return self.nn_enabled and self.current_epoch >= self.nn_warmup_epochs
+
+    def nearest_positive(self, z_pos: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
+        """Replace a Bernoulli(nn_p) selection of z_pos (B, L) rows by their bank neighbours.
+
+        Returns the new positives (B, L) and a (B,) bool mask of the replaced rows.
+        """
+        b = z_pos.shape[0]
+        draws = torch.rand(b if self.nn_per_sample else 1, generator=self.nn_generator)
+        pick = (draws < self.nn_p).expand(b).to(z_pos.device)
+        if not pick.any():
+            return z_pos, pick
+        nearest = self.bank.nearest(z_pos, exclude=index)
+        pick = pick & (nearest >= 0)
+        replacement = self.bank.values[nearest.clamp(min=0)]  # a buffer: no gradient
+        return torch.where(pick[:, None], replacement, z_pos), pick
+
+    def training_step(self, views: TripletViews, batch_idx: int) -> Tensor:
+        z = self.encoder(views.x, views.lengths)
+        z_anc, z_pos, z_neg = views.split(z)
+        index = views.batch.index
+        replaced = torch.zeros(len(index), dtype=torch.bool)
+        if self.nn_enabled and self.bank_mode == "online":
+            self.bank.update(index, z_pos)
+        if self.nn_active():
+            z_pos, replaced = self.nearest_positive(z_pos, index)
+        loss = self.loss(z_anc, z_pos, z_neg)
+        self.log("train/loss", loss, prog_bar=True, batch_size=len(index))
+        self.log("train/nn_fraction", replaced.float().mean(), batch_size=len(index))
+        return loss
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return self.optimizer_factory(self.parameters())
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["nn_generator"] = self.nn_generator.get_state()
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if "nn_generator" in checkpoint:
+            self.nn_generator.set_state(checkpoint["nn_generator"])
