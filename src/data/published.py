@@ -90,16 +90,16 @@ def _label_strings(labels: np.ndarray) -> np.ndarray:
     return labels.astype(str)
 
 
-def load_published(dataset: str, root: str | Path | None = None, variant: str | None = None,
-                   modality: str | None = None, eval_split: str = "val_test") -> Splits:
+def load_published(dataset: str, eval_split: str, root: str | Path | None = None,
+                   variant: str | None = None, modality: str | None = None) -> Splits:
     """Published train split and evaluation split of one of the paper's datasets.
 
     dataset:    manipulation | wmr | qcat6 | qcat | putany
+    eval_split: test | val_test. val_test is the published val_test file (qcat, putany) or
+                the val and test files together (the paper's Table 4 test counts).
     root:       folder of the .npz files; default data/<dataset>.
     variant:    fixed | varying (manipulation, wmr); others publish one variant.
     modality:   force | imu | force_imu (qcat, qcat6 only; channels 0-11, 12-21, all 22).
-    eval_split: test | val_test. val_test is the published val_test file (qcat, putany) or
-                the val and test files together (the paper's Table 4 test counts).
     """
     if dataset not in STEMS:
         raise DataError(f"unknown published dataset {dataset!r}; choose from {sorted(STEMS)}")

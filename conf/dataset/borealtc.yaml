@@ -1,0 +1,32 @@
+# BorealTC (LaRocque et al. 2024): Husky A200 UGV proprioception on 5 terrains (asphalt,
+# flooring, ice, sandy loam, snow). IMU (wx wy wz ax ay az, ~100 Hz) and wheel motors
+# (curL curR velL velR, ~6.5 Hz) fused on one grid at `rate` Hz by linear interpolation.
+# A run whose file is missing is skipped with a warning and counted in Splits.skipped.
+# Files: `python -m src.data.download borealtc` puts the class folders in data/borealtc/.
+name: borealtc
+root: data/borealtc
+sensors: [imu, pro]       # any subset
+windows: 1.7              # window duration in s (upstream 1.7, non-overlapping); null = whole runs
+split: run                # run: stratified split of runs (honest) | window_kfold: upstream 5-fold over windows
+fold: 0                   # test fold of window_kfold, 0..4
+loader:
+  _target_: src.data.borealtc.load_borealtc
+  _partial_: true
+  root: ${..root}
+  sensors: ${..sensors}
+  windows: ${..windows}
+  split: ${..split}
+  fold: ${..fold}
+  classes: [ASPHALT, FLOORING, ICE, SANDY_LOAM, SNOW]
+  rate: 50.0              # Hz of the common grid (upstream downsamples the IMU to 50 Hz)
+  stride: null            # s between window starts; null = windows
+  test_fraction: 0.3      # of the runs of each class (split: run)
+  split_seed: 0
+  n_folds: 5
+batch_size: 64            # with windows=null (about 50 train runs) use dataset.batch_size=8
+eval_batch_size: 256
+standardise: true
+eval:
+  nominal_class: null     # terrain classification: no nominal class
+  classify: true
+  cv10: false
