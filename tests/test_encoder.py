@@ -1,0 +1,86 @@
+"""The causal CNN: exact on padded batches, equal to the reference formulation."""
+
+from __future__ import annotations
+
+import torch
+
+from src.data.batch import pad_series
+from src.models.encoder import CausalCNNEncoder
+from src.models.reference import reference_encode_each, reference_features
+
+
+def _paper_encoder(in_channels: int) -> CausalCNNEncoder:
+    torch.manual_seed(1)
+    return CausalCNNEncoder(in_channels, channels=40, depth=10, reduced_size=80, out_dim=100,
+                            kernel_size=3, negative_slope=0.01)
+
+
+def test_padded_batch_equals_each_series_alone():
+    enc = _paper_encoder(6).eval()
+    g = torch.Generator().manual_seed(0)
+    series = [torch.randn(t, 6, generator=g) for t in (3, 57, 400, 1, 130)]
+    x, lengths = pad_series(series)
+    with torch.no_grad():
+        batched = enc(x, lengths)
+        alone = torch.cat([enc(s[None], torch.tensor([s.shape[0]])) for s in series])
+    assert batched.shape == (5, 100)
+    torch.testing.assert_close(batched, alone, rtol=1e-4, atol=1e-5)
+
+
+def test_padding_values_do_not_matter():
+    enc = _paper_encoder(3).eval()
+    x, lengths = pad_series([torch.randn(20, 3), torch.randn(5, 3)])
+    garbage = x.clone()
+    garbage[1, 5:] = 1e3  # padding region of the short series
+    with torch.no_grad():
+        torch.testing.assert_close(enc(x, lengths), enc(garbage, lengths))
+
+
+def test_fast_encoder_equals_reference_formulation_fixed_and_varying():
+    enc = _paper_encoder(4).eval()
+    g = torch.Generator().manual_seed(2)
+    for lengths in ([100, 100, 100], [7, 29, 15, 400]):
+        series = [torch.randn(t, 4, generator=g) for t in lengths]
+        x, lens = pad_series(series)
+        with torch.no_grad():
+            fast = enc(x, lens)
+            ref = reference_encode_each(enc, series).float()
+        torch.testing.assert_close(fast, ref, rtol=1e-4, atol=1e-4)
+
+
+def test_one_by_one_collapse_is_exact():
+    """Series shorter than the largest dilations take the 1x1 path; features still match."""
+    enc = _paper_encoder(2).eval()
+    x = torch.randn(2, 10, 2)  # dilations 16..1024 collapse
+    with torch.no_grad():
+        fast = enc.features(x)
+        ref = reference_features(enc, x).float()
+    torch.testing.assert_close(fast, ref, rtol=1e-4, atol=1e-4)
+
+
+def test_causality_output_never_sees_the_future(small_encoder):
+    x = torch.randn(1, 30, 3)
+    y = x.clone()
+    y[0, 20:] = torch.randn(10, 3)
+    with torch.no_grad():
+        fx, fy = small_encoder.features(x), small_encoder.features(y)
+    torch.testing.assert_close(fx[..., :20], fy[..., :20])
+    assert not torch.allclose(fx[..., 20:], fy[..., 20:])
+
+
+def test_per_timestep_last_step_equals_instance_representation(small_encoder):
+    x = torch.randn(2, 25, 3)
+    with torch.no_grad():
+        per_step = small_encoder.per_timestep(x)
+        inst = small_encoder(x, torch.tensor([25, 25]))
+        prefix = small_encoder(x[:, :10], torch.tensor([10, 10]))
+    assert per_step.shape == (2, 25, 5)
+    torch.testing.assert_close(per_step[:, -1], inst)
+    torch.testing.assert_close(per_step[:, 9], prefix)
+
+
+def test_wrong_channel_count_is_a_clear_error(small_encoder):
+    import pytest
+
+    with pytest.raises(ValueError, match=r"expects input \(B, T, 3\)"):
+        small_encoder(torch.randn(2, 10, 4), torch.tensor([10, 10]))

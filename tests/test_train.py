@@ -1,0 +1,102 @@
+"""Training end to end: the NN warm-up, the online bank, and real CLI runs with all outputs."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import lightning as L
+import pytest
+import torch
+
+from src.train import build_datamodule, build_system
+from tests.conftest import REPO, compose_cfg
+
+
+class _Record(L.Callback):
+    def __init__(self):
+        self.rows: list[tuple[int, float]] = []
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self.rows.append((trainer.current_epoch,
+                          float(trainer.callback_metrics["train/nn_fraction"])))
+
+
+def _fit(overrides: list[str], steps: int):
+    cfg = compose_cfg(["paths.output_dir=unused", *overrides])
+    dm = build_datamodule(cfg)
+    system = build_system(cfg, dm)
+    record = _Record()
+    from src.callbacks.bank import BankRefresh
+
+    trainer = L.Trainer(max_steps=steps, max_epochs=-1, logger=False, enable_progress_bar=False,
+                        enable_checkpointing=False, enable_model_summary=False,
+                        callbacks=[BankRefresh(), record], num_sanity_val_steps=0,
+                        limit_val_batches=0)
+    trainer.fit(system, datamodule=dm)
+    return system, dm, record.rows
+
+
+def test_nn_warmup_is_honoured_and_bank_holds_train_representations():
+    # BasicMotions: 40 series, batch 8 -> 5 steps per epoch.
+    system, dm, rows = _fit(["model.bank.warmup_epochs=3", "model.bank.p=1.0"], steps=30)
+    assert [f for e, f in rows if e < 3] == [0.0] * 15
+    assert [f for e, f in rows if e >= 3] == [1.0] * 15
+    from src.represent import encode_set
+
+    # The bank was refreshed at the last epoch end with the current weights.
+    z = encode_set(system.encoder, dm.train_set, 64)
+    torch.testing.assert_close(system.bank.values, torch.from_numpy(z))
+
+
+def test_online_bank_is_written_per_batch():
+    system, dm, rows = _fit(["model.bank.mode=online", "model.bank.warmup_epochs=100"], steps=5)
+    assert bool(system.bank.filled.all())  # one epoch of 5 batches of 8 covers all 40
+    assert all(f == 0.0 for _, f in rows)
+
+
+def test_without_nn_the_bank_is_never_used():
+    system, _, rows = _fit(["model.bank.enabled=false", "model.bank.warmup_epochs=0"], steps=10)
+    assert all(f == 0.0 for _, f in rows)
+    assert not bool(system.bank.filled.any())
+
+
+def _run_cli(tmp_path, dataset: str, extra: list[str] = ()):
+    run_dir = tmp_path / dataset
+    cmd = [sys.executable, "-m", "src.train", f"dataset={dataset}", "trainer.max_steps=30",
+           "model.bank.warmup_epochs=2", "callbacks.clusterability.every_n_epochs=2",
+           f"hydra.run.dir={run_dir}", *extra]
+    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return run_dir, res
+
+
+@pytest.mark.parametrize("dataset", ["basicmotions", "japanesevowels"])
+def test_cli_run_writes_every_output(tmp_path, dataset):
+    run_dir, res = _run_cli(tmp_path, dataset, ["eval.after_train=false"])
+    assert f"run folder: {run_dir}" in res.stdout
+    assert (run_dir / ".hydra" / "config.yaml").exists()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    for key in ("dataset", "model", "seed", "steps", "train_time_s", "cluster/nmi",
+                "cluster/silhouette", "cluster/dbi"):
+        assert key in metrics, key
+    assert metrics["dataset"] == dataset and metrics["model"] == "tsrep"
+    assert metrics["seed"] == 0 and metrics["steps"] == 30
+    for key in ("train_time_s", "cluster/nmi", "cluster/silhouette", "cluster/dbi"):
+        assert math.isfinite(metrics[key]), key
+    assert 0.0 <= metrics["cluster/nmi"] <= 1.0
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run_dir / "tb")).Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"train/loss", "cluster/nmi", "cluster/silhouette", "cluster/dbi"} <= tags
+    assert any(t.startswith("lr") for t in tags)
+
+    ckpt = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True)
+    assert ckpt["global_step"] == 30
+    assert ckpt["optimizer_states"] and "bank.values" in ckpt["state_dict"]
+    assert any(k.startswith("encoder.") for k in ckpt["state_dict"])
+    assert "sample_generator" in ckpt["SeriesDataModule"]
