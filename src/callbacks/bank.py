@@ -14,6 +14,8 @@ class BankRefresh(L.Callback):
     last epoch), which changes nothing in the training."""
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if getattr(pl_module, "bank", None) is None:
+            return  # a method without an NN bank
         if not pl_module.nn_enabled or pl_module.bank_mode != "epoch":
             return
         if trainer.current_epoch + 1 < pl_module.nn_warmup_epochs:

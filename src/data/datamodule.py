@@ -37,7 +37,8 @@ def collate(series_set: SeriesSet, index: list[int]) -> SeriesBatch:
 
 class SeriesDataModule(L.LightningDataModule):
     """Loads a dataset's splits, standardises each channel with train statistics, and serves
-    shuffled training batches turned into views by `view_sampler` (if given).
+    shuffled training batches turned into views by `view_sampler(batch, generator, pool)`
+    (if given; pool is the standardised train set, for samplers that draw from it).
 
     Sampling draws from its own torch.Generator seeded with `seed`; its state (and the
     shuffling generator's) is saved in checkpoints.
@@ -100,7 +101,7 @@ class SeriesDataModule(L.LightningDataModule):
         batch = collate(self.train_set, index)
         if self.view_sampler is None:
             return batch
-        return self.view_sampler(batch, self.sample_generator)
+        return self.view_sampler(batch, self.sample_generator, self.train_set)
 
     def train_dataloader(self) -> DataLoader:
         n = len(self.train_set)
@@ -110,8 +111,11 @@ class SeriesDataModule(L.LightningDataModule):
                           collate_fn=self._train_collate)
 
     def state_dict(self) -> dict[str, Any]:
+        """Generator states (exact resume) and the standardisation statistics (C,)."""
         return {"sample_generator": self.sample_generator.get_state(),
-                "shuffle_generator": self.shuffle_generator.get_state()}
+                "shuffle_generator": self.shuffle_generator.get_state(),
+                "mean": None if self.mean is None else torch.from_numpy(self.mean),
+                "std": None if self.std is None else torch.from_numpy(self.std)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.sample_generator.set_state(state["sample_generator"])

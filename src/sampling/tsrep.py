@@ -7,6 +7,7 @@ import torch
 from torch import Tensor
 
 from src.data.batch import SeriesBatch
+from src.data.series import SeriesSet
 from src.sampling.views import TripletViews, gather_crops
 
 
@@ -43,7 +44,8 @@ class TSRepSampler:
         high = max(low, min(int(self.max_frac * shortest), shortest - 1))
         return low, high
 
-    def __call__(self, batch: SeriesBatch, generator: torch.Generator) -> TripletViews:
+    def __call__(self, batch: SeriesBatch, generator: torch.Generator,
+                 pool: SeriesSet | None = None) -> TripletViews:
         b = len(batch)
         if b < 2:
             raise ValueError("TS-Rep needs at least 2 series per batch (batch negatives)")
