@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import io
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from src.data.borealtc import fuse, load_borealtc
+from src.data.custom import load_folder, load_npz
 from src.data.published import load_published
 from src.data.series import (
     DataError,
@@ -427,3 +430,236 @@ def test_borealtc_config():
     cfg = _compose("borealtc", f"dataset.root={BOREAL}", "dataset.sensors=[pro]", "dataset.windows=null")
     s = instantiate(cfg.dataset.loader)()
     assert s.train.n_channels == 4 and len(set(s.train.lengths)) > 1 and s.skipped == []
+
+
+# ---------------------------------------------------------------- custom data
+
+
+def _csv(path: Path, rows: list[list], header: str = "time,fx,fy") -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows))
+    return path
+
+
+def _series(n: int, offset: float = 0.0) -> list[list]:
+    return [[0.1 * t, t + offset, -t] for t in range(n)]
+
+
+def test_folder_with_class_subfolders_and_seeded_split(tmp_path):
+    for cls, n in (("normal", 6), ("fault", 4)):
+        for k in range(n):
+            _csv(tmp_path / cls / f"run{k}.csv", _series(5 + k, offset=k))
+    s = load_folder(tmp_path)
+    assert s.train.class_names == ["fault", "normal"]
+    assert (len(s.train), len(s.test)) == (7, 3) and s.train.n_channels == 2  # time dropped
+    first = dict(zip(s.train.names, s.train.series, strict=True))["fault/run0.csv"]
+    np.testing.assert_array_equal(first, np.array(_series(5))[:, 1:])
+    again = load_folder(tmp_path)
+    assert again.test.names == s.test.names
+
+
+def test_folder_train_test_subfolders_parquet_and_labels_file(tmp_path):
+    import pandas as pd
+
+    for split, n in (("train", 4), ("test", 2)):
+        (tmp_path / split).mkdir()
+        for k in range(n):
+            frame = pd.DataFrame(np.array(_series(6, k))[:, 1:], columns=["fx", "fy"])
+            frame.to_parquet(tmp_path / split / f"s{k}.parquet")
+    (tmp_path / "labels.csv").write_text("file,label\n" + "".join(
+        f"{split}/s{k}.parquet,{'ok' if k % 2 else 'bad'}\n" for split, n in (("train", 4), ("test", 2))
+        for k in range(n)))
+    s = load_folder(tmp_path, labels="labels.csv")
+    assert (len(s.train), len(s.test)) == (4, 2) and s.test.names == ["test/s0.parquet", "test/s1.parquet"]
+    assert [s.train.class_names[i] for i in s.train.labels] == ["bad", "ok", "bad", "ok"]
+    unlabelled = load_folder(tmp_path, labels=None)
+    assert unlabelled.train.labels is None and len(unlabelled.test) == 2
+
+
+@pytest.mark.parametrize("case, pattern", [
+    ("nan_inside", r"series normal/a.csv holds a non-finite value nan at step 1, channel 0"),
+    ("inf", r"series normal/a.csv holds a non-finite value inf"),
+    ("channels", r"normal/b.csv: columns \['fx'\] differ from those of fault/a.csv: \['fx', 'fy'\]"),
+    ("empty", r"normal/a.csv: empty file"),
+    ("header_only", r"normal/a.csv: no rows"),
+    ("text", r"normal/a.csv: non-numeric value 'high' in column 'fy', data row 2"),
+    ("no_subfolder", r"loose.csv: not in a class sub-folder"),
+    ("missing_label", r"no label for 'normal/b.csv' in .*labels.csv"),
+    ("label_of_absent_file", r"listed files not found under .*: \['normal/zzz.csv'\]"),
+])
+def test_folder_bad_input(tmp_path, case, pattern):
+    _csv(tmp_path / "fault" / "a.csv", _series(5))
+    _csv(tmp_path / "fault" / "b.csv", _series(5))
+    a, b = tmp_path / "normal" / "a.csv", tmp_path / "normal" / "b.csv"
+    _csv(a, _series(5))
+    _csv(b, _series(5))
+    labels = "folders"
+    if case == "nan_inside":
+        _csv(a, [[0, 1, 2], [1, "", 3], [2, 3, 4]])
+    elif case == "inf":
+        _csv(a, [[0, 1, 2], [1, "inf", 3]])
+    elif case == "channels":
+        _csv(b, [[0, 1], [1, 2]], header="time,fx")
+    elif case == "empty":
+        a.write_text("")
+    elif case == "header_only":
+        a.write_text("time,fx,fy\n")
+    elif case == "text":
+        _csv(a, [[0, 1, 2], [1, 2, 3], [2, 3, "high"]])
+    elif case == "no_subfolder":
+        _csv(tmp_path / "loose.csv", _series(5))
+    elif case in ("missing_label", "label_of_absent_file"):
+        listed = ["fault/a.csv", "fault/b.csv", "normal/a.csv"]
+        listed += ["normal/zzz.csv"] if case == "label_of_absent_file" else []
+        (tmp_path / "labels.csv").write_text("file,label\n" + "".join(f"{f},x\n" for f in listed))
+        labels = "labels.csv"
+    with pytest.raises(DataError, match=pattern):
+        load_folder(tmp_path, labels=labels)
+
+
+def test_folder_trailing_empty_rows_are_end_padding(tmp_path):
+    _csv(tmp_path / "c" / "a.csv", [[0, 1, 2], [1, 2, 3], [2, "", ""]])
+    _csv(tmp_path / "c" / "b.csv", _series(4))
+    s = load_folder(tmp_path, test_fraction=0.5)
+    assert sorted([*s.train.lengths, *s.test.lengths]) == [2, 4]
+
+
+def test_npz_custom_arrays_with_nan_end_padding(tmp_path):
+    data = np.random.default_rng(0).normal(size=(10, 8, 3))
+    data[2, 5:] = np.nan
+    labels = np.array(["walk", "run"] * 5)
+    write_npz(tmp_path / "mine.npz", data, labels)
+    s = load_npz(tmp_path / "mine.npz", test_fraction=0.2)
+    assert s.train.class_names == ["run", "walk"] and (len(s.train), len(s.test)) == (8, 2)
+    lengths = dict(zip(s.train.names + s.test.names, [*s.train.lengths, *s.test.lengths], strict=True))
+    assert lengths["mine.npz[2]"] == 5 and lengths["mine.npz[3]"] == 8
+    write_npz(tmp_path / "test.npz", data[:3], labels[:3])
+    given = load_npz(tmp_path / "mine.npz", test_path=tmp_path / "test.npz")
+    assert (len(given.train), len(given.test)) == (10, 3)
+    write_npz(tmp_path / "nolabels.npz", data)
+    assert load_npz(tmp_path / "nolabels.npz", labels=None).train.labels is None
+    with pytest.raises(DataError, match=r"no array 'labels' .*set dataset.labels=null"):
+        load_npz(tmp_path / "nolabels.npz")
+    write_npz(tmp_path / "other.npz", data[:, :, :2], labels)
+    with pytest.raises(DataError, match=r"series other.npz\[0\] has 2 channels; the first series has 3"):
+        load_npz(tmp_path / "mine.npz", test_path=tmp_path / "other.npz")
+    with pytest.raises(MissingDataError, match=r"absent.npz not found: set dataset.path"):
+        load_npz(tmp_path / "absent.npz")
+    write_npz(tmp_path / "rank.npz", data[:, :, 0], labels)
+    with pytest.raises(DataError, match=r"rank.npz: 'data' has shape \(10, 8\); expected \(N, T, C\)"):
+        load_npz(tmp_path / "rank.npz")
+
+
+@pytest.mark.parametrize("name", ["folder", "npz"])
+def test_custom_configs(tmp_path, name):
+    from hydra.utils import instantiate
+
+    for k in range(4):
+        _csv(tmp_path / ("a" if k % 2 else "b") / f"{k}.csv", _series(6))
+    write_npz(tmp_path / "x.npz", np.zeros((4, 6, 2)) + np.arange(6)[:, None], np.array([0, 1, 0, 1]))
+    override = f"dataset.root={tmp_path}" if name == "folder" else f"dataset.path={tmp_path / 'x.npz'}"
+    s = instantiate(_compose(name, override).dataset.loader)()
+    assert s.train.n_channels == 2 and len(s.train) + len(s.test) == 4
+
+
+# ---------------------------------------------------------------- download command
+
+
+class _Response(io.BytesIO):
+    def __init__(self, body: bytes, length: int | None = None):
+        super().__init__(body)
+        self.headers = {"Content-Length": str(len(body) if length is None else length)}
+
+
+@pytest.fixture
+def server(monkeypatch):
+    """A fake internet: url -> body bytes (or (body, Content-Length)); records requests."""
+    import urllib.error
+
+    from src.data import download as dl
+
+    pages, asked = {}, []
+
+    def fake_urlopen(request, timeout=None):
+        asked.append(request.full_url)
+        if request.full_url not in pages:
+            raise urllib.error.URLError(f"no route to {request.full_url}")
+        body = pages[request.full_url]
+        return _Response(*body) if isinstance(body, tuple) else _Response(body)
+
+    monkeypatch.setattr(dl, "urlopen", fake_urlopen)
+    return pages, asked
+
+
+def _zip(members: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+def test_download_is_a_no_op_when_present(tmp_path, server, capsys):
+    from src.data.download import main
+
+    write_published(tmp_path, "putany_std", dict.fromkeys(["training", "val", "test", "val_test"], 2))
+    assert main(["putany", "--root", str(tmp_path)]) == 0
+    assert server[1] == [] and "already present" in capsys.readouterr().out
+
+
+def test_download_unpacks_figshare_zip_into_root(tmp_path, server):
+    from src.data.download import ARTICLES, FIGSHARE, download
+
+    src = tmp_path / "src"
+    write_published(src, "qcat_std_zero_padded_speed_66", dict.fromkeys(["training", "val", "test"], 3), c=22)
+    server[0][FIGSHARE.format(*ARTICLES[("qcat6", "fixed")])] = _zip(
+        {f"QCAT-6/{p.name}": p.read_bytes() for p in src.iterdir()} | {"notes.txt": b"x"})
+    root = download("qcat6", tmp_path / "data" / "qcat6")
+    assert sorted(p.name for p in root.iterdir()) == sorted(p.name for p in src.iterdir())
+    assert len(load_published("qcat6", "val_test", root=root).test) == 6
+    asked = len(server[1])
+    download("qcat6", root)  # second call: nothing fetched
+    assert len(server[1]) == asked
+
+
+def test_download_checksum_mismatch_and_truncation_are_refused(tmp_path, server, capsys):
+    from src.data.download import UCI_FILE, UCI_ZIP, DownloadError, download, main
+
+    server[0][UCI_FILE.format("lp1.data")] = b"normal\n" + ROW.encode() * 15
+    server[0][UCI_ZIP] = (b"PK truncated", 1000)
+    with pytest.raises(DownloadError) as e:
+        download("uci_robot", tmp_path)
+    msg = str(e.value)
+    assert "md5" in msg and "4ba60d58e515e959c5ea10d14e362ba8" in msg and "received 12 bytes" in msg
+    assert list(tmp_path.iterdir()) == []  # nothing half-written is left
+    assert main(["uci_robot", "--root", str(tmp_path)]) == 1
+    last = capsys.readouterr().err.splitlines()[-1]  # above it: the progress bars
+    assert last.startswith("error: lp1: every source failed") and "Traceback" not in last
+
+
+@needs_uci
+def test_download_uci_from_zip_fallback_and_existing_bad_file(tmp_path, server):
+    from src.data.download import UCI_ZIP, DownloadError, download
+
+    server[0][UCI_ZIP] = _zip({f"{p}.data": (UCI / f"{p}.data").read_bytes()
+                               for p in ("lp1", "lp2", "lp3", "lp4", "lp5")})
+    download("uci_robot", tmp_path)
+    assert len(load_uci_robot(tmp_path).train) == 323
+    (tmp_path / "lp2.data").write_text("edited\n")
+    with pytest.raises(DownloadError, match=r"lp2.data exists but its md5 .* --force"):
+        download("uci_robot", tmp_path)
+    download("uci_robot", tmp_path, force=True)
+    assert (tmp_path / "lp2.data").read_bytes() == (UCI / "lp2.data").read_bytes()
+
+
+def test_download_borealtc_takes_the_data_folder_of_the_repository_zip(tmp_path, server):
+    from src.data.borealtc import CLASSES
+    from src.data.download import BOREAL_ZIP, download
+
+    members = {"BorealTC-main/README.md": b"# upstream", "BorealTC-main/data/vulpi/x.csv": b"1"}
+    for c in CLASSES:
+        members[f"BorealTC-main/data/borealtc/{c}/pro_00.csv"] = b"time,curL,curR,velL,velR\n0,1,1,1,1\n"
+    server[0][BOREAL_ZIP] = _zip(members)
+    root = download("borealtc", tmp_path / "b")
+    assert sorted(p.name for p in root.iterdir()) == sorted(CLASSES)
+    assert (root / "ICE" / "pro_00.csv").is_file()

@@ -45,18 +45,15 @@ def resolve_root(root: str | Path) -> Path:
     return REPO / root
 
 
-def read_npz(path: Path, dataset: str, data_key: str = "data",
+def read_npz(path: Path, missing_hint: str, data_key: str = "data",
              labels_key: str | None = "labels") -> tuple[list[np.ndarray], np.ndarray | None]:
-    """Series (trailing NaN steps removed) and raw labels of one (N, T, C) .npz file.
+    """Series (trailing NaN steps removed) and labels as strings of one (N, T, C) .npz file.
 
-    A missing file raises MissingDataError naming it and the download command; a corrupt
+    A missing file raises MissingDataError naming it, followed by `missing_hint`; a corrupt
     file, a missing key or an array of the wrong rank raise DataError naming the file.
     """
     if not path.is_file():
-        raise MissingDataError(
-            f"{path} not found: download it with `python -m src.data.download {dataset}` "
-            f"or point dataset.root at the folder that holds it"
-        )
+        raise MissingDataError(f"{path} not found: {missing_hint}")
     try:
         with np.load(path, allow_pickle=False) as f:
             keys = list(f.keys())
@@ -125,7 +122,9 @@ def load_published(dataset: str, eval_split: str, root: str | Path | None = None
     parts = {}
     for part in ["training", *eval_parts]:
         path = root / f"{stem}_{part}_set.npz"
-        series, labels = read_npz(path, dataset)
+        series, labels = read_npz(
+            path, f"download it with `python -m src.data.download {dataset}` "
+            "or point dataset.root at the folder that holds it")
         if modality is not None:
             if series[0].shape[1] != QCAT_CHANNELS:
                 raise DataError(f"{path}: {series[0].shape[1]} channels; modality {modality!r} "

@@ -1,0 +1,235 @@
+"""`python -m src.data.download <name>`: fetch a dataset's public files into data/<name>/.
+
+Checks: the byte count against the server's Content-Length, the CRC of every zip member,
+the md5 of every file whose md5 is known (UCI), and that every expected file is there after
+unpacking. Does nothing for a dataset whose files are already present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shutil
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from urllib.request import Request, urlopen
+
+from tqdm import tqdm
+
+from src.data.borealtc import CLASSES as BOREAL_CLASSES
+from src.data.published import HAS_VAL_TEST, REPO, STEMS
+from src.data.uci_robot import PROBLEMS
+
+FIGSHARE = "https://figshare.com/ndownloader/articles/{}?private_link={}"
+UCI_FILE = "https://archive.ics.uci.edu/ml/machine-learning-databases/robotfailure-mld/{}"
+UCI_ZIP = "https://archive.ics.uci.edu/static/public/138/robot+execution+failures.zip"
+BOREAL_ZIP = "https://github.com/norlab-ulaval/BorealTC/archive/refs/heads/main.zip"
+UCI_MD5 = {
+    "lp1": "4ba60d58e515e959c5ea10d14e362ba8",
+    "lp2": "086d55cf3eafd6b6c560ea6cf28e5e02",
+    "lp3": "e1d6f897b7577478341e3ae24995f292",
+    "lp4": "dc383837f860b2005477618d67ece1e6",
+    "lp5": "0243757a505b6b3362269e68be3d833b",
+}
+# figshare article ids and private-link tokens (REFERENCE.md §5), per dataset and variant.
+ARTICLES = {
+    ("manipulation", "fixed"): (21277911, "c160601888f51f005344"),
+    ("manipulation", "varying"): (21277914, "f24a7268d63765299b0c"),
+    ("wmr", "fixed"): (21280527, "367dabc7b8aec49a4d5a"),
+    ("wmr", "varying"): (21280530, "5db078c218152f1a7d94"),
+    ("qcat6", "fixed"): (21280533, "3e337bf73212a776b688"),
+    ("qcat", "fixed"): (21280548, "26db47f3627a37ab1eab"),
+    ("putany", "fixed"): (21280554, "6ca2330ecfa5e447c5d3"),
+}
+
+
+class DownloadError(RuntimeError):
+    """A download failed or did not pass its checks; the message says which file and why."""
+
+
+@dataclass(frozen=True)
+class Source:
+    """Files of a dataset that come from one place.
+
+    files:  path relative to the dataset root -> md5 (None when unknown). Present = all exist.
+    urls:   (url, is_zip) alternatives, tried in order. A zip gives the files by base name,
+            or, with `inside`, the members below that folder (path relative to it).
+    """
+
+    files: dict[str, str | None]
+    urls: tuple[tuple[str, bool], ...]
+    inside: str | None = None
+    label: str = ""
+
+
+def sources(name: str) -> list[Source]:
+    """Where each file of dataset `name` comes from."""
+    if name in STEMS:
+        out = []
+        for variant, stem in STEMS[name].items():
+            parts = ["training", "val", "test"] + (["val_test"] if name in HAS_VAL_TEST else [])
+            article = FIGSHARE.format(*ARTICLES[(name, variant)])
+            out.append(Source({f"{stem}_{p}_set.npz": None for p in parts}, ((article, True),),
+                              label=f"{name} ({variant})"))
+        return out
+    if name == "uci_robot":
+        return [Source({f"{p}.data": UCI_MD5[p]},
+                       ((UCI_FILE.format(f"{p}.data"), False), (UCI_ZIP, True)), label=p)
+                for p in PROBLEMS]
+    if name == "borealtc":
+        return [Source({f"{c}/pro_00.csv": None for c in BOREAL_CLASSES}, ((BOREAL_ZIP, True),),
+                       inside="data/borealtc", label="borealtc")]
+    raise DownloadError(f"unknown dataset {name!r}; choose from {', '.join(DATASETS)}")
+
+
+DATASETS = (*STEMS, "uci_robot", "borealtc")
+
+
+def md5sum(path: Path) -> str:
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def fetch(url: str, dest: Path, md5: str | None = None, size: int | None = None) -> Path:
+    """Stream `url` to `dest` with a progress bar; check the byte count and md5 if given."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    part = dest.with_name(dest.name + ".part")
+    h = hashlib.md5()
+    got = 0
+    try:
+        with urlopen(Request(url, headers={"User-Agent": "tsrep-framework"}), timeout=60) as r:
+            length = r.headers.get("Content-Length")
+            total = int(length) if length else size
+            with open(part, "wb") as f, tqdm(total=total, unit="B", unit_scale=True,
+                                             desc=dest.name, leave=False) as bar:
+                for chunk in iter(lambda: r.read(1 << 16), b""):
+                    f.write(chunk)
+                    h.update(chunk)
+                    got += len(chunk)
+                    bar.update(len(chunk))
+        for what, expected in (("Content-Length", int(length) if length else None),
+                               ("expected size", size)):
+            if expected is not None and got != expected:
+                raise DownloadError(f"{url}: received {got} bytes, {what} is {expected}")
+        if md5 is not None and h.hexdigest() != md5:
+            raise DownloadError(f"{url}: md5 {h.hexdigest()} does not match the expected {md5}")
+    except BaseException:
+        part.unlink(missing_ok=True)
+        raise
+    os.replace(part, dest)
+    return dest
+
+
+def _member_target(member: str, inside: str | None, wanted: set[str]) -> str | None:
+    """Path (relative to the root) that a zip member goes to, or None to leave it out."""
+    path = PurePosixPath(member)
+    if member.endswith("/") or ".." in path.parts or path.is_absolute():
+        return None
+    if inside is None:
+        return path.name if path.name in wanted else None
+    parts, sub = path.parts, PurePosixPath(inside).parts
+    for i in range(len(parts) - len(sub)):
+        if parts[i:i + len(sub)] == sub:
+            return PurePosixPath(*parts[i + len(sub):]).as_posix()
+    return None
+
+
+def unpack(archive: Path, root: Path, source: Source) -> list[str]:
+    """Extract the wanted members of a zip into root; zipfile checks each member's CRC."""
+    written = []
+    try:
+        with zipfile.ZipFile(archive) as z:
+            for info in z.infolist():
+                target = _member_target(info.filename, source.inside, set(source.files))
+                if target is None:
+                    continue
+                dest = root / target
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                part = dest.with_name(dest.name + ".part")
+                with z.open(info) as src, open(part, "wb") as out:
+                    shutil.copyfileobj(src, out)
+                os.replace(part, dest)
+                written.append(target)
+    except zipfile.BadZipFile as e:
+        raise DownloadError(f"{archive.name}: corrupt zip archive ({e})") from None
+    return written
+
+
+def _check(root: Path, source: Source) -> None:
+    """Every expected file present, with the expected md5 where known."""
+    for rel, md5 in source.files.items():
+        path = root / rel
+        if not path.is_file():
+            raise DownloadError(f"{path} is missing after the download of {source.label}")
+        if md5 is not None and (got := md5sum(path)) != md5:
+            path.unlink()
+            raise DownloadError(f"{path}: md5 {got} does not match the expected {md5}; removed it")
+
+
+def present(root: Path, source: Source) -> bool:
+    """All files of a source exist. An existing file with a wrong known md5 is an error."""
+    if not all((root / rel).is_file() for rel in source.files):
+        return False
+    for rel, md5 in source.files.items():
+        if md5 is not None and (got := md5sum(root / rel)) != md5:
+            raise DownloadError(f"{root / rel} exists but its md5 {got} is not the expected "
+                                f"{md5}; delete it or run with --force")
+    return True
+
+
+def download(name: str, root: str | Path | None = None, force: bool = False) -> Path:
+    """Fetch dataset `name` into root (default <repo>/data/<name>); no-op when present."""
+    srcs = sources(name)
+    root = Path(root) if root is not None else REPO / "data" / name
+    for source in srcs:
+        if not force and present(root, source):
+            print(f"{source.label}: already present in {root}")
+            continue
+        errors = []
+        for url, is_zip in source.urls:
+            try:
+                if is_zip:
+                    with tempfile.TemporaryDirectory(dir=_mkdir(root)) as tmp:
+                        archive = fetch(url, Path(tmp) / "archive.zip")
+                        unpack(archive, root, source)
+                else:
+                    ((rel, md5),) = source.files.items()
+                    fetch(url, root / rel, md5=md5)
+                _check(root, source)
+                print(f"{source.label}: downloaded into {root}")
+                break
+            except (OSError, DownloadError) as e:  # URLError and HTTPError are OSErrors
+                errors.append(f"{url}: {e}")
+        else:
+            raise DownloadError(f"{source.label}: every source failed: " + " | ".join(errors))
+    return root
+
+
+def _mkdir(path: Path) -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m src.data.download", description=__doc__)
+    parser.add_argument("name", choices=DATASETS, help="dataset to download")
+    parser.add_argument("--root", help="target folder (default data/<name> in the repository)")
+    parser.add_argument("--force", action="store_true", help="download even if present")
+    args = parser.parse_args(argv)
+    try:
+        download(args.name, args.root, args.force)
+    except DownloadError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
