@@ -560,6 +560,9 @@ def test_custom_configs(tmp_path, name):
     override = f"dataset.root={tmp_path}" if name == "folder" else f"dataset.path={tmp_path / 'x.npz'}"
     s = instantiate(_compose(name, override).dataset.loader)()
     assert s.train.n_channels == 2 and len(s.train) + len(s.test) == 4
+    key = "root" if name == "folder" else "path"
+    with pytest.raises(DataError, match=f"dataset={name} needs dataset.{key}="):
+        instantiate(_compose(name).dataset.loader)()
 
 
 # ---------------------------------------------------------------- download command

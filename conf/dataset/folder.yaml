@@ -3,7 +3,7 @@
 #   python -m src.train dataset=folder dataset.root=/path/to/logs
 # root/train/ + root/test/ sub-folders give the split; else a stratified split with a seed.
 name: folder
-root: ???                 # required: dataset.root=<folder>
+root: null                # required: dataset.root=<folder>
 labels: folders           # folders: sub-folder name = class | <file>.csv with columns file,label | null
 loader:
   _target_: src.data.custom.load_folder

@@ -2,7 +2,7 @@
 # series are NaN-padded at the end. docs/data.md has a worked example.
 #   python -m src.train dataset=npz dataset.path=/path/to/train.npz [dataset.test_path=test.npz]
 name: npz
-path: ???                 # required: dataset.path=<file.npz>
+path: null                # required: dataset.path=<file.npz>
 test_path: null           # a second .npz for the test set; null = stratified split with a seed
 labels: labels            # name of the labels array; null for unlabelled data
 loader:

@@ -97,7 +97,7 @@ def _labels_table(path: Path, root: Path) -> dict[str, str]:
     return dict(zip(keys, table["label"], strict=True))
 
 
-def load_folder(root: str | Path, labels: str | None = "folders", time_column: str | None = "time",
+def load_folder(root: str | Path | None, labels: str | None = "folders", time_column: str | None = "time",
                 columns: list[str] | None = None, test_fraction: float = 0.3,
                 split_seed: int = 0) -> Splits:
     """One series per CSV/Parquet file under `root` (searched recursively, sorted by path).
@@ -110,6 +110,8 @@ def load_folder(root: str | Path, labels: str | None = "folders", time_column: s
     A root with train/ and test/ sub-folders gives the split; otherwise a stratified split
     (test_fraction, split_seed).
     """
+    if root is None:
+        raise DataError("dataset=folder needs dataset.root=<folder of CSV or Parquet files>")
     root = resolve_root(root)
     if not root.is_dir():
         raise MissingDataError(f"{root} not found: dataset.root must be a folder of CSV or "
@@ -165,7 +167,7 @@ def _split(series: list[np.ndarray], raw: list[str] | np.ndarray | None, names: 
                   test=subset(full, test_idx, f"{source} test ({how})"))
 
 
-def load_npz(path: str | Path, test_path: str | Path | None = None, labels: str | None = "labels",
+def load_npz(path: str | Path | None, test_path: str | Path | None = None, labels: str | None = "labels",
              data_key: str = "data", test_fraction: float = 0.3, split_seed: int = 0) -> Splits:
     """Series from `data_key` (N, T, C) of an .npz file; NaN end padding marks varying length.
 
@@ -173,6 +175,8 @@ def load_npz(path: str | Path, test_path: str | Path | None = None, labels: str 
     test_path: an .npz file in the same format for the test set; default a stratified split
                (test_fraction, split_seed).
     """
+    if path is None:
+        raise DataError("dataset=npz needs dataset.path=<file.npz holding data (N, T, C)>")
     hint = "set dataset.path (and dataset.test_path) to .npz files holding (N, T, C) arrays"
     paths = [resolve_root(path)] + ([resolve_root(test_path)] if test_path is not None else [])
     series, raw, names, group_of = [], [], [], []
