@@ -635,6 +635,10 @@ def test_download_checksum_mismatch_and_truncation_are_refused(tmp_path, server,
     msg = str(e.value)
     assert "md5" in msg and "4ba60d58e515e959c5ea10d14e362ba8" in msg and "received 12 bytes" in msg
     assert list(tmp_path.iterdir()) == []  # nothing half-written is left
+    download_root = tmp_path / "new"
+    with pytest.raises(DownloadError):
+        download("uci_robot", download_root)
+    assert not download_root.exists()  # nor an empty folder it made
     assert main(["uci_robot", "--root", str(tmp_path)]) == 1
     last = capsys.readouterr().err.splitlines()[-1]  # above it: the progress bars
     assert last.startswith("error: lp1: every source failed") and "Traceback" not in last

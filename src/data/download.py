@@ -188,6 +188,17 @@ def download(name: str, root: str | Path | None = None, force: bool = False) -> 
     """Fetch dataset `name` into root (default <repo>/data/<name>); no-op when present."""
     srcs = sources(name)
     root = Path(root) if root is not None else REPO / "data" / name
+    created = not root.exists()
+    try:
+        _download(srcs, root, force)
+    except DownloadError:
+        if created and root.is_dir() and not any(root.iterdir()):
+            root.rmdir()  # leave no empty folder behind
+        raise
+    return root
+
+
+def _download(srcs: list[Source], root: Path, force: bool) -> None:
     for source in srcs:
         if not force and present(root, source):
             print(f"{source.label}: already present in {root}")
@@ -209,7 +220,6 @@ def download(name: str, root: str | Path | None = None, force: bool = False) -> 
                 errors.append(f"{url}: {e}")
         else:
             raise DownloadError(f"{source.label}: every source failed: " + " | ".join(errors))
-    return root
 
 
 def _mkdir(path: Path) -> Path:
