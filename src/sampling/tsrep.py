@@ -28,15 +28,31 @@ class TSRepSampler:
     series the anchor is the prefix or the suffix (fair coin), the positive the adjacent rest.
     Each series also gives one random window of length l_pos: anchor i's negatives are the
     windows of all j != i.
+
+    Ablations (paper Table 8), T-Loss's sampling from src.sampling.tloss:
+    positive="inside": "w/o non-overlapping subseries", the reference's overlapping sampling:
+    l_pos ~ U{1, m} (min_frac/max_frac unused), a random anchor of l_pos..t_i steps and the
+    positive a window inside it. negatives="train": "w/o batch negatives", `n_negatives` (K)
+    negatives per anchor cropped to l_pos from random train series of the pool.
     """
 
     min_length = 2  # one step of anchor and one of positive
 
-    def __init__(self, min_frac: float, max_frac: float):
+    def __init__(self, min_frac: float, max_frac: float, positive: str = "adjacent",
+                 negatives: str = "batch", n_negatives: int | None = None):
         if not 0.0 < min_frac <= max_frac < 1.0:
             raise ValueError(f"need 0 < min_frac <= max_frac < 1; got {min_frac}, {max_frac}")
+        if positive not in ("adjacent", "inside"):
+            raise ValueError(f"positive must be 'adjacent' or 'inside'; got {positive!r}")
+        if negatives not in ("batch", "train"):
+            raise ValueError(f"negatives must be 'batch' or 'train'; got {negatives!r}")
+        if negatives == "train" and (n_negatives is None or n_negatives < 1):
+            raise ValueError(f"negatives='train' needs n_negatives >= 1; got {n_negatives}")
         self.min_frac = min_frac
         self.max_frac = max_frac
+        self.positive = positive
+        self.negatives = negatives
+        self.n_negatives = n_negatives
 
     def positive_length_range(self, shortest: int) -> tuple[int, int]:
         """Inclusive bounds of l_pos for a batch whose shortest series has `shortest` steps."""
@@ -47,18 +63,30 @@ class TSRepSampler:
     def __call__(self, batch: SeriesBatch, generator: torch.Generator,
                  pool: SeriesSet | None = None) -> TripletViews:
         b = len(batch)
-        if b < 2:
+        if b < 2 and self.negatives == "batch":
             raise ValueError("TS-Rep needs at least 2 series per batch (batch negatives)")
         lengths = batch.lengths
         shortest = int(lengths.min())
         if shortest < self.min_length:
             raise ValueError(f"series of length {shortest} in the batch; TS-Rep needs >= 2")
-        l_pos = int(_randint(*self.positive_length_range(shortest), generator))
-        anchor_first = torch.rand(b, generator=generator) < 0.5
-        l_anc = lengths - l_pos
+        if self.positive == "adjacent":
+            l_pos = int(_randint(*self.positive_length_range(shortest), generator))
+            anchor_first = torch.rand(b, generator=generator) < 0.5
+            l_anc = lengths - l_pos
+            anc_start = torch.where(anchor_first, 0, l_pos)
+            pos_start = torch.where(anchor_first, l_anc, 0)
+        else:
+            from src.sampling.tloss import inside_anchor  # here: tloss imports this module
+
+            l_pos = int(_randint(1, shortest, generator))
+            anc_start, l_anc, pos_start = inside_anchor(lengths, l_pos, generator)
         rows = torch.arange(b)
-        anc_start = torch.where(anchor_first, 0, l_pos)
-        pos_start = torch.where(anchor_first, l_anc, 0)
+        if self.negatives == "train":
+            from src.sampling.tloss import with_train_negatives
+
+            return with_train_negatives(batch, torch.cat([anc_start, pos_start]),
+                                        torch.cat([l_anc, torch.full((b,), l_pos)]),
+                                        pool, self.n_negatives, generator)
         neg_start = _randint(torch.zeros(b, dtype=torch.long), lengths - l_pos, generator)
         source = torch.cat([rows, rows, rows])
         start = torch.cat([anc_start, pos_start, neg_start])
