@@ -56,7 +56,8 @@ def _system(p: float, per_sample: bool = False, n_train: int = 6) -> TripletSyst
     enc = CausalCNNEncoder(2, 4, 2, 4, 3, 3, 0.01)
     return TripletSystem(enc, triplet_loss, lambda params: torch.optim.Adam(params), n_train,
                          nn_enabled=True, nn_p=p, nn_per_sample=per_sample, nn_warmup_epochs=0,
-                         bank_mode="epoch", bank_chunk_size=8, seed=0)
+                         bank_mode="epoch", bank_chunk_size=8, length_buckets=1,
+                         seed=0)
 
 
 def test_replacement_is_detached_and_from_the_bank():

@@ -84,3 +84,21 @@ def test_wrong_channel_count_is_a_clear_error(small_encoder):
 
     with pytest.raises(ValueError, match=r"expects input \(B, T, 3\)"):
         small_encoder(torch.randn(2, 10, 4), torch.tensor([10, 10]))
+
+
+def test_length_buckets_give_the_same_representations_and_gradients():
+    from src.models.buckets import encode_bucketed, plan_buckets
+
+    enc = _paper_encoder(3)
+    g = torch.Generator().manual_seed(4)
+    lengths = torch.randint(5, 300, (40,), generator=g)
+    x, lens = pad_series([torch.randn(int(t), 3, generator=g) for t in lengths])
+    buckets = plan_buckets(lens, 4)
+    assert len(buckets) > 1 and sorted(torch.cat(buckets).tolist()) == list(range(40))
+    one = enc(x, lens)
+    grad_one = torch.autograd.grad(one.square().sum(), list(enc.parameters()))
+    many = encode_bucketed(enc, x, lens, 4)
+    grad_many = torch.autograd.grad(many.square().sum(), list(enc.parameters()))
+    torch.testing.assert_close(many, one, rtol=1e-4, atol=1e-5)
+    for a, b in zip(grad_many, grad_one):
+        torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)

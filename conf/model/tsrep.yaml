@@ -34,3 +34,4 @@ system:
   nn_warmup_epochs: ${model.bank.warmup_epochs}
   bank_mode: ${model.bank.mode}
   bank_chunk_size: ${model.bank.chunk_size}
+  length_buckets: 4      # encode the views in <= 4 groups of similar length (exact, faster)

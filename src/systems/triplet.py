@@ -10,6 +10,7 @@ import torch
 from torch import Tensor, nn
 
 from src.models.bank import NNBank
+from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
 
 
@@ -22,12 +23,14 @@ class TripletSystem(L.LightningModule):
     rest of the batch; the replacement is a stored, detached vector. bank_mode "epoch": the
     bank holds the train-set representations of the previous epoch end (refreshed by
     BankRefresh); "online": the reference's per-batch write of positive-crop representations.
+    All views of a step go through the encoder together, in at most `length_buckets` groups
+    of similar length (exact; see src.models.buckets).
     """
 
     def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor, Tensor], Tensor],
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
-                 bank_chunk_size: int, seed: int):
+                 bank_chunk_size: int, length_buckets: int, seed: int):
         super().__init__()
         if bank_mode not in ("epoch", "online"):
             raise ValueError(f"bank mode must be 'epoch' or 'online'; got {bank_mode!r}")
@@ -39,6 +42,7 @@ class TripletSystem(L.LightningModule):
         self.nn_per_sample = nn_per_sample
         self.nn_warmup_epochs = nn_warmup_epochs
         self.bank_mode = bank_mode
+        self.length_buckets = length_buckets
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size)
         self.nn_generator = torch.Generator().manual_seed(seed + 2)
 
@@ -64,8 +68,9 @@ class TripletSystem(L.LightningModule):
         replacement = self.bank.values[nearest.clamp(min=0)]  # a buffer: no gradient
         return torch.where(pick[:, None], replacement, z_pos), pick
 
-    def training_step(self, views: TripletViews, batch_idx: int) -> Tensor:
-        z = self.encoder(views.x, views.lengths)
+    def compute_loss(self, views: TripletViews) -> tuple[Tensor, Tensor]:
+        """Loss of one batch of views and the (B,) mask of NN-replaced positives."""
+        z = encode_bucketed(self.encoder, views.x, views.lengths, self.length_buckets)
         z_anc, z_pos, z_neg = views.split(z)
         index = views.batch.index
         replaced = torch.zeros(len(index), dtype=torch.bool)
@@ -73,7 +78,15 @@ class TripletSystem(L.LightningModule):
             self.bank.update(index, z_pos)
         if self.nn_active():
             z_pos, replaced = self.nearest_positive(z_pos, index)
-        loss = self.loss(z_anc, z_pos, z_neg)
+        return self.loss(z_anc, z_pos, z_neg), replaced
+
+    def training_step(self, views: TripletViews, batch_idx: int) -> Tensor:
+        loss, replaced = self.compute_loss(views)
+        index = views.batch.index
+        if not torch.isfinite(loss):
+            raise FloatingPointError(
+                f"non-finite training loss {float(loss)} at step {self.global_step} "
+                f"(epoch {self.current_epoch}); the last checkpoint is kept")
         self.log("train/loss", loss, prog_bar=True, batch_size=len(index))
         self.log("train/nn_fraction", replaced.float().mean(), batch_size=len(index))
         return loss
