@@ -17,11 +17,17 @@ from hydra.utils import instantiate
 from src.data.batch import SeriesBatch, pad_series
 from src.data.series import SeriesSet
 from src.losses.triplet import triplet_loss
+from src.losses.ts2vec import (
+    hierarchical_contrastive_loss,
+    instance_contrastive_loss,
+    temporal_contrastive_loss,
+)
+from src.sampling.crops import TS2VecCropSampler
 from src.sampling.tloss import TLossSampler
 from src.sampling.tsrep import TSRepSampler
 from tests.conftest import REPO, compose_cfg
 
-BASELINES = ["tloss"]
+BASELINES = ["tloss", "ts2vec"]
 
 
 def _traceable(lengths: list[int], offset: int = 0) -> list[np.ndarray]:
@@ -177,6 +183,133 @@ def test_tsrep_default_draws_are_unchanged():
     a = TSRepSampler(0.3, 0.7)(batch, g1)
     b = TSRepSampler(0.3, 0.7, positive="adjacent", negatives="batch")(batch, g2)
     assert torch.equal(a.start, b.start) and torch.equal(a.lengths, b.lengths)
+
+
+# TS2Vec ----------------------------------------------------------------------------------------
+
+def _nll(logits: list[float], pos: int) -> float:
+    return -logits[pos] + math.log(sum(math.exp(v) for v in logits))
+
+
+# Four rows r = (view 1 of series 0, of series 1, view 2 of series 0, of series 1), D = 1: each
+# row's positive is its other view, the softmax runs over the 3 other rows, logits r_i r_j.
+_R = [1.0, 0.0, 2.0, -1.0]
+_R_EXPECTED = (_nll([0.0, 2.0, -1.0], 1) + _nll([0.0, 0.0, 0.0], 2)
+               + _nll([2.0, 0.0, -2.0], 0) + _nll([-1.0, 0.0, -2.0], 1)) / 4
+
+
+def test_ts2vec_instance_and_temporal_contrast_hand_computed():
+    # Instance: B = 2 series, T = 1 step. Temporal: B = 1 series, T = 2 steps. Same rows.
+    z1, z2 = torch.tensor([[[1.0]], [[0.0]]]), torch.tensor([[[2.0]], [[-1.0]]])
+    assert abs(float(instance_contrastive_loss(z1, z2)) - _R_EXPECTED) < 1e-6
+    z1, z2 = torch.tensor([[[1.0], [0.0]]]), torch.tensor([[[2.0], [-1.0]]])
+    assert abs(float(temporal_contrastive_loss(z1, z2)) - _R_EXPECTED) < 1e-6
+    assert float(instance_contrastive_loss(z1, z2)) == 0.0  # one series: no instance term
+
+
+def test_ts2vec_hierarchical_loss_averages_the_scales():
+    g = torch.Generator().manual_seed(0)
+    z1, z2 = torch.randn(3, 5, 4, generator=g), torch.randn(3, 5, 4, generator=g)
+    pool = [(z1, z2)]
+    for _ in range(2):  # T = 5 -> 2 -> 1 (max pool by 2, the odd step dropped)
+        a, b = pool[-1]
+        pool.append(tuple(torch.nn.functional.max_pool1d(v.transpose(1, 2), 2).transpose(1, 2)
+                          for v in (a, b)))
+    expected = sum(0.5 * instance_contrastive_loss(a, b) + 0.5 * temporal_contrastive_loss(a, b)
+                   for a, b in pool[:2]) + 0.5 * instance_contrastive_loss(*pool[2])
+    got = hierarchical_contrastive_loss(z1, z2, alpha=0.5, temporal_unit=0)
+    torch.testing.assert_close(got, expected / 3)
+
+
+def _ts2vec_draws(n: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    sampler = TS2VecCropSampler(keep_prob=0.5)
+    for _ in range(n):
+        b = int(torch.randint(1, 7, (1,), generator=g))
+        batch = _batch(_traceable(torch.randint(1, 50, (b,), generator=g).tolist()))
+        yield batch, sampler(batch, g)
+
+
+def test_ts2vec_crops_overlap_within_each_series_and_common_segment_matches():
+    overlaps = []
+    for batch, v in _ts2vec_draws(300):
+        m = int(batch.lengths.min())
+        assert min(2, m) <= v.overlap <= m
+        overlaps.append(v.overlap / m)
+        for i in range(len(batch)):
+            t = int(batch.lengths[i])
+            s1, l1, s2, l2 = (int(a[i]) for a in (v.start1, v.lengths1, v.start2, v.lengths2))
+            assert 0 <= s1 and s1 + l1 <= t and 0 <= s2 and s2 + l2 <= t
+            assert s1 <= s2 and s1 + l1 <= s2 + l2  # crop 1 starts first, crop 2 ends last
+            assert s1 + l1 - s2 == v.overlap  # they overlap in exactly `overlap` steps
+            assert int(v.offset1[i]) == l1 - v.overlap
+            torch.testing.assert_close(v.x1[i, :l1], batch.x[i, s1:s1 + l1])
+            torch.testing.assert_close(v.x2[i, :l2], batch.x[i, s2:s2 + l2])
+        # Through an identity "encoder" the common segments are the same time steps.
+        c1, c2 = v.common(v.x1, v.x2)
+        assert c1.shape == (len(batch), v.overlap, 2)
+        torch.testing.assert_close(c1, c2)
+        torch.testing.assert_close(c1[:, 0, 1].long(), v.start2)
+        assert 0.2 < v.keep1.float().mean() < 0.8 or v.keep1.numel() < 20
+    assert min(overlaps) < 0.3 and max(overlaps) == 1.0
+
+
+def test_ts2vec_only_the_common_segment_is_contrasted():
+    g = torch.Generator().manual_seed(1)
+    batch = _batch(_traceable([30, 41, 25, 38]))
+    for _ in range(10):
+        v = TS2VecCropSampler(0.5)(batch, g)
+        z1 = torch.randn(*v.x1.shape[:2], 3, generator=g, requires_grad=True)
+        z2 = torch.randn(*v.x2.shape[:2], 3, generator=g, requires_grad=True)
+        hierarchical_contrastive_loss(*v.common(z1, z2), alpha=0.5, temporal_unit=0).backward()
+        for i in range(4):
+            o1 = int(v.offset1[i])
+            inside1 = torch.zeros(z1.shape[1], dtype=torch.bool)
+            inside1[o1:o1 + v.overlap] = True
+            inside2 = torch.zeros(z2.shape[1], dtype=torch.bool)
+            inside2[: v.overlap] = True
+            assert not z1.grad[i, ~inside1].any() and not z2.grad[i, ~inside2].any()
+            assert z1.grad[i, inside1].abs().sum(-1).gt(0).any()
+
+
+def _small_ts2vec():
+    from src.models.ts2vec import TS2VecEncoder
+
+    torch.manual_seed(0)
+    return TS2VecEncoder(in_channels=2, hidden_dim=8, depth=3, out_dim=6, kernel_size=3,
+                         dropout=0.0)
+
+
+def test_ts2vec_a_few_optimiser_steps_lower_the_loss():
+    enc = _small_ts2vec()
+    g = torch.Generator().manual_seed(0)
+    batch = _batch([(torch.randn(40, 2, generator=g) * (i + 1)).numpy() for i in range(6)])
+    v = TS2VecCropSampler(0.5)(batch, g)
+
+    def loss():
+        z1 = enc.per_timestep(v.x1, v.lengths1, v.keep1)
+        z2 = enc.per_timestep(v.x2, v.lengths2, v.keep2)
+        return hierarchical_contrastive_loss(*v.common(z1, z2), alpha=0.5, temporal_unit=0)
+
+    first, last = _steps_lower(loss, enc.parameters())
+    assert last < 0.7 * first
+
+
+def test_ts2vec_encoder_is_the_running_mean_of_the_weights():
+    from src.systems.ts2vec import TS2VecSystem
+
+    net = _small_ts2vec()
+    system = TS2VecSystem(net, loss=None, optimizer=None, n_train=1, seed=0, average_weights=True)
+    history = [torch.nn.utils.parameters_to_vector(net.parameters()).detach().clone()]
+    for _ in range(3):
+        with torch.no_grad():
+            for p in net.parameters():
+                p.add_(torch.randn_like(p))
+        history.append(torch.nn.utils.parameters_to_vector(net.parameters()).detach().clone())
+        system.on_train_batch_end(None, None, 0)
+    averaged = torch.nn.utils.parameters_to_vector(system.encoder.parameters())
+    torch.testing.assert_close(averaged, torch.stack(history).mean(0))
+    assert not any(p.requires_grad for p in system.encoder.parameters())
 
 
 # Every baseline encoder, as its config builds it ---------------------------------------------

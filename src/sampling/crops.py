@@ -1,0 +1,86 @@
+"""Two-view samplers: TS2Vec's overlapping random crops with timestamp masks, and TS-TCC's weak
+and strong augmentations. Both run in the DataLoader collate with the datamodule's generator,
+so every batch gets fresh views."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from src.data.batch import SeriesBatch
+from src.data.series import SeriesSet
+from src.sampling.tsrep import _randint
+from src.sampling.views import gather_crops
+
+
+@dataclass
+class CropPair:
+    """Two overlapping crops of every series of a batch (TS2Vec).
+
+    x1 (B, T1, C), lengths1 (B,) and x2 (B, T2, C), lengths2 (B,): right-zero-padded crops cut
+    at start1/start2 (B,) of their series. keep1 (B, T1), keep2 (B, T2) bool: timestamp masks.
+    The common segment has `overlap` steps; it starts at step offset1 (B,) of crop 1 (it ends
+    crop 1) and at step 0 of crop 2 (it begins crop 2).
+    """
+
+    x1: Tensor
+    lengths1: Tensor
+    start1: Tensor
+    keep1: Tensor
+    x2: Tensor
+    lengths2: Tensor
+    start2: Tensor
+    keep2: Tensor
+    overlap: int
+    offset1: Tensor
+    batch: SeriesBatch
+
+    def common(self, z1: Tensor, z2: Tensor) -> tuple[Tensor, Tensor]:
+        """The common segment of per-step representations z1 (B, T1, D), z2 (B, T2, D) of the
+        two crops -> two (B, overlap, D), step for step the same time steps of each series."""
+        steps = torch.arange(self.overlap, device=z1.device)
+        rows = torch.arange(z1.shape[0], device=z1.device)[:, None]
+        return z1[rows, self.offset1.to(z1.device)[:, None] + steps], z2[:, : self.overlap]
+
+
+class TS2VecCropSampler:
+    """TS2Vec's random cropping, within each series' own length, plus timestamp masks.
+
+    One overlap length per batch, l ~ U{min(2, m), m} (m the shortest series; the reference
+    draws U{2, T} on its padded length T). Per series i of length t_i, the reference's draws
+    with T replaced by t_i: overlap start a ~ U{0, t_i - l}, crop 1 extends left to
+    e1 ~ U{0, a}, crop 2 extends right to e2 ~ U{a + l, t_i}, and both shift by one offset
+    ~ U{-e1, t_i - e2}; crop 1 = [e1, a + l), crop 2 = [a, e2) (shifted), overlapping in
+    [a, a + l). Each latent step of each crop is kept with probability `keep_prob`.
+    """
+
+    min_length = 1
+
+    def __init__(self, keep_prob: float):
+        if not 0.0 < keep_prob <= 1.0:
+            raise ValueError(f"keep_prob must lie in (0, 1]; got {keep_prob}")
+        self.keep_prob = keep_prob
+
+    def __call__(self, batch: SeriesBatch, generator: torch.Generator,
+                 pool: SeriesSet | None = None) -> CropPair:
+        lengths = batch.lengths
+        zero = torch.zeros_like(lengths)
+        m = int(lengths.min())
+        overlap = int(_randint(min(2, m), m, generator))
+        left = _randint(zero, lengths - overlap, generator)
+        right = left + overlap
+        e_left = _randint(zero, left, generator)
+        e_right = _randint(right, lengths, generator)
+        shift = _randint(-e_left, lengths - e_right, generator)
+        start1, len1 = shift + e_left, right - e_left
+        start2, len2 = shift + left, e_right - left
+        rows = torch.arange(len(batch))
+        x1 = gather_crops(batch.x, rows, start1, len1)
+        x2 = gather_crops(batch.x, rows, start2, len2)
+        keep1 = torch.rand(x1.shape[:2], generator=generator) < self.keep_prob
+        keep2 = torch.rand(x2.shape[:2], generator=generator) < self.keep_prob
+        return CropPair(x1=x1, lengths1=len1, start1=start1, keep1=keep1, x2=x2, lengths2=len2,
+                        start2=start2, keep2=keep2, overlap=overlap, offset1=left - e_left,
+                        batch=batch)
