@@ -1,0 +1,431 @@
+"""TSRep: a scikit-learn transformer that trains a TS-Rep encoder on arrays and encodes series.
+
+    from src import TSRep
+    z = TSRep(max_steps=200).fit_transform(X)     # X (N, T, C) -> z (N, L)
+
+Training goes through the real conf/ (composed with `dataset=npz`, the group for one's own
+arrays) and the real SeriesDataModule, view sampler and TripletSystem, so every constructor
+argument left None takes its config default; `TSRep().config()` shows the composed config.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import os
+import tempfile
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
+from sklearn.utils.validation import check_is_fitted
+from torch import nn
+
+from src.data.series import SeriesSet, Splits, strip_trailing_nan
+from src.data.standardise import standardise
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+SAVE_FORMAT = "tsrep-api/1"
+
+# Constructor argument -> the config key it sets (None: keep the config's value).
+PARAMS: dict[str, str] = {
+    "max_steps": "trainer.max_steps",
+    "out_dim": "model.encoder.out_dim",
+    "channels": "model.encoder.channels",
+    "depth": "model.encoder.depth",
+    "reduced_size": "model.encoder.reduced_size",
+    "kernel_size": "model.encoder.kernel_size",
+    "negative_slope": "model.encoder.negative_slope",
+    "min_frac": "model.sampler.min_frac",
+    "max_frac": "model.sampler.max_frac",
+    "lr": "model.optimizer.lr",
+    "nn_enabled": "model.bank.enabled",
+    "nn_p": "model.bank.p",
+    "nn_warmup_epochs": "model.bank.warmup_epochs",
+    "bank_mode": "model.bank.mode",
+    "batch_size": "dataset.batch_size",
+    "eval_batch_size": "dataset.eval_batch_size",
+    "standardise": "dataset.standardise",
+    "seed": "seed",
+    "threads": "threads",
+    "accelerator": "trainer.accelerator",
+}
+_ABSENT = object()
+
+
+@functools.lru_cache(maxsize=16)
+def _compose(overrides: tuple[str, ...]) -> DictConfig:
+    """conf/config.yaml composed with overrides, outside of (and without disturbing) any
+    Hydra app that is running."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.initialize import get_gh_backup, restore_gh_from_backup
+
+    backup = get_gh_backup()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            return compose(config_name="config", overrides=list(overrides))
+    except Exception as e:  # Hydra raises several types for a bad override
+        raise ValueError(f"cannot compose conf/ with overrides {list(overrides)}: {e}") from None
+    finally:
+        restore_gh_from_backup(backup)
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars -> Python scalars, tuples -> lists (what OmegaConf and torch.save take)."""
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _numeric(x: Any, name: str) -> np.ndarray:
+    x = np.asarray(x)
+    if np.iscomplexobj(x):
+        raise ValueError(f"Complex data not supported: {name} has dtype {x.dtype}")
+    try:
+        return x.astype(np.float64, copy=False)
+    except (TypeError, ValueError) as e:
+        raise type(e)(f"{name} is not numeric (dtype {x.dtype}): {e}") from None
+
+
+def as_series_set(X: Any, source: str = "X", min_length: int = 1) -> SeriesSet:
+    """Validate X into an unlabelled SeriesSet whose series are named X[0], X[1], ...
+
+    X: a 3-D array (N, T, C), where a series ends before its trailing all-NaN steps; a 2-D
+    array (N, T) of univariate series; or a list of (T_i, C) (or univariate (T_i,)) arrays.
+    ValueError (TypeError for sparse input) names the series, step and channel at fault:
+    wrong rank, no series, NaN inside a series, inf, channel counts that differ.
+    """
+    import scipy.sparse
+
+    if scipy.sparse.issparse(X):
+        raise TypeError(f"{source}: sparse input is not supported; pass a dense array")
+    shape_2d = None
+    if isinstance(X, (list, tuple)):
+        items = [_numeric(x, f"{source}[{i}]") for i, x in enumerate(X)]
+        for i, x in enumerate(items):
+            if x.ndim not in (1, 2):
+                raise ValueError(f"{source}[{i}] has shape {x.shape}; each series must be "
+                                 "a (T_i, C) array (or (T_i,) for a univariate one)")
+        items = [x[:, None] if x.ndim == 1 else x for x in items]
+    else:
+        arr = _numeric(X, source)
+        if arr.ndim == 3:
+            items = list(arr)
+        elif arr.ndim == 2:
+            items, shape_2d = list(arr[:, :, None]), arr.shape
+        else:
+            raise ValueError(f"{source} has shape {arr.shape} ({arr.ndim}-D); expected a 3-D "
+                             "array (N, T, C), a 2-D array (N, T) of univariate series, or a "
+                             "list of (T_i, C) arrays. Reshape your data: one series x of "
+                             "shape (T, C) is x[None]")
+    if not items:
+        raise ValueError(f"{source} holds no series: 0 sample(s)")
+    if shape_2d is not None and shape_2d[1] < min_length:
+        raise ValueError(f"{source} has {shape_2d[1]} feature(s) (shape={shape_2d}) while a "
+                         f"minimum of {min_length} is required: a 2-D {source} holds "
+                         f"{shape_2d[0]} univariate series of {shape_2d[1]} steps")
+    series = []
+    for i, x in enumerate(items):
+        name = f"{source}[{i}]"
+        x = strip_trailing_nan(x)
+        if x.shape[0] == 0:
+            raise ValueError(f"{name} has no valid step (empty, or NaN everywhere)")
+        bad = ~np.isfinite(x)
+        if bad.any():
+            t, c = np.argwhere(bad)[0]
+            raise ValueError(f"{name} holds {x[t, c]} at step {t}, channel {c}: NaN may only "
+                             "pad the end of a series (all channels NaN), inf is refused")
+        series.append(x)
+    return SeriesSet(series, None, [], source=source, names=[f"{source}[{i}]"
+                                                              for i in range(len(series))])
+
+
+def _build_encoder(model_config: dict[str, Any], n_channels: int,
+                   state: dict[str, torch.Tensor] | None = None) -> nn.Module:
+    """The encoder of a (resolved) model config sized to n_channels, with weights `state`."""
+    from hydra.utils import instantiate
+
+    encoder = instantiate(model_config["encoder"])(in_channels=n_channels)
+    if state is not None:
+        encoder.load_state_dict(state)
+    return encoder.eval()
+
+
+class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
+    """Self-supervised TS-Rep encoder as a scikit-learn transformer: X -> (N, out_dim).
+
+    X is a 3-D array (N, T, C) (NaN end padding marks shorter series), a list of (T_i, C)
+    arrays, or a 2-D array (N, T) of univariate series. fit(X) trains the encoder (y is
+    ignored); transform(X) encodes, standardising with the statistics of the fit data.
+
+    Every argument left None takes its default in conf/ (PARAMS says which key it sets):
+    trainer.max_steps, model.encoder.* (out_dim, channels, depth, reduced_size, kernel_size,
+    negative_slope), model.sampler.* (min_frac, max_frac), model.optimizer.lr,
+    model.bank.* (nn_enabled, nn_p, nn_warmup_epochs, bank_mode), dataset.* (batch_size,
+    eval_batch_size, standardise) of conf/dataset/npz.yaml, seed, threads,
+    trainer.accelerator. `model` picks the model config (conf/model/<model>.yaml, e.g.
+    "tloss"); `overrides` are further Hydra overrides ("model.bank.chunk_size=1024"),
+    applied before the arguments; progress=False hides the training progress bar.
+
+    Fitted attributes: encoder_ (nn.Module on the CPU, eval mode), mean_/std_ (C,) training
+    statistics (None without standardisation), n_channels_in_, model_config_ (the resolved
+    model config), eval_batch_size_.
+    """
+
+    def __init__(self, max_steps: int | None = None, out_dim: int | None = None,
+                 channels: int | None = None, depth: int | None = None,
+                 reduced_size: int | None = None, kernel_size: int | None = None,
+                 negative_slope: float | None = None, min_frac: float | None = None,
+                 max_frac: float | None = None, lr: float | None = None,
+                 nn_enabled: bool | None = None, nn_p: float | None = None,
+                 nn_warmup_epochs: int | None = None, bank_mode: str | None = None,
+                 batch_size: int | None = None, eval_batch_size: int | None = None,
+                 standardise: bool | None = None, seed: int | None = None,
+                 threads: int | None = None, accelerator: str | None = None,
+                 model: str | None = None, overrides: list[str] | tuple[str, ...] | None = None,
+                 progress: bool | None = None):
+        self.max_steps = max_steps
+        self.out_dim = out_dim
+        self.channels = channels
+        self.depth = depth
+        self.reduced_size = reduced_size
+        self.kernel_size = kernel_size
+        self.negative_slope = negative_slope
+        self.min_frac = min_frac
+        self.max_frac = max_frac
+        self.lr = lr
+        self.nn_enabled = nn_enabled
+        self.nn_p = nn_p
+        self.nn_warmup_epochs = nn_warmup_epochs
+        self.bank_mode = bank_mode
+        self.batch_size = batch_size
+        self.eval_batch_size = eval_batch_size
+        self.standardise = standardise
+        self.seed = seed
+        self.threads = threads
+        self.accelerator = accelerator
+        self.model = model
+        self.overrides = overrides
+        self.progress = progress
+
+    def config(self) -> DictConfig:
+        """The composed training config with this estimator's arguments applied."""
+        overrides = ["dataset=npz", "paths.output_dir=null"]
+        if self.model is not None:
+            overrides.append(f"model={self.model}")
+        cfg = copy.deepcopy(_compose(tuple(overrides + list(self.overrides or []))))
+        for name, key in PARAMS.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
+                raise ValueError(f"TSRep({name}=...) sets {key}, which model="
+                                 f"{cfg.model.name} does not have")
+            OmegaConf.update(cfg, key, _plain(value), merge=False)
+        if self.progress is False:
+            cfg.callbacks.progress = None
+        return cfg
+
+    def fit(self, X: Any, y: Any = None) -> TSRep:
+        """Train the encoder on the series of X (y is ignored: self-supervised)."""
+        import lightning as L
+        from hydra.utils import instantiate
+        from lightning.pytorch.callbacks import LearningRateMonitor
+
+        from src.callbacks.clusterability import Clusterability
+        from src.data.datamodule import SeriesDataModule
+        from src.train import build_system
+
+        cfg = self.config()
+        if cfg.model.get("encoder") is None:
+            raise ValueError(f"model={cfg.model.name} has no encoder to train")
+        sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
+        train = as_series_set(X, "X", min_length=getattr(sampler, "min_length", 1))
+        if len(train) < 2:
+            raise ValueError("TSRep.fit needs at least 2 series (the triplet loss draws "
+                             "negatives from the batch); got 1 sample")
+        with torch.random.fork_rng(devices=list(range(torch.cuda.device_count()))), \
+                _keep_global_state():
+            L.seed_everything(cfg.seed, workers=True, verbose=False)
+            if cfg.get("threads"):
+                torch.set_num_threads(int(cfg.threads))
+            dm = SeriesDataModule(loader=partial(Splits, train, train),
+                                  batch_size=cfg.dataset.batch_size,
+                                  eval_batch_size=cfg.dataset.eval_batch_size,
+                                  standardise=cfg.dataset.standardise, seed=cfg.seed,
+                                  view_sampler=sampler)
+            dm.setup("fit")
+            system = build_system(cfg, dm)
+            # Scoring needs labels and a run folder, the lr monitor a logger: both are left out.
+            callbacks = [cb for cb in (instantiate(c) for c in cfg.callbacks.values()
+                                       if c is not None)
+                         if not isinstance(cb, (Clusterability, LearningRateMonitor))]
+            with tempfile.TemporaryDirectory() as tmp:
+                trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=False,
+                                      enable_checkpointing=False, default_root_dir=tmp)
+                trainer.fit(system, datamodule=dm)
+        self.encoder_ = system.encoder.cpu().eval()
+        self.mean_, self.std_ = dm.mean, dm.std
+        self.n_channels_in_ = train.n_channels
+        self.model_config_ = OmegaConf.to_container(cfg.model, resolve=True)
+        self.eval_batch_size_ = int(cfg.dataset.eval_batch_size)
+        return self
+
+    def encode(self, X: Any, per_timestep: bool = False, batch_size: int | None = None,
+               progress: bool = False, device: str | torch.device | None = None
+               ) -> np.ndarray | list[np.ndarray]:
+        """Representations of X (as in fit, or a SeriesSet): (N, L) float32, or with
+        per_timestep a list of N (T_i, L) arrays (step t: the series cut at t)."""
+        from src.encode import encode_series
+
+        check_is_fitted(self)
+        s = X if isinstance(X, SeriesSet) else as_series_set(X, "X")
+        if s.n_channels != self.n_channels_in_:
+            raise ValueError(f"{s.source} has {s.n_channels} channels; this TSRep was fitted "
+                             f"on {self.n_channels_in_}")
+        if self.mean_ is not None:
+            s = standardise(s, self.mean_, self.std_)
+        device = torch.device(device or "cpu")
+        try:
+            return encode_series(self.encoder_.to(device), s, batch_size or self.eval_batch_size_,
+                                 per_timestep=per_timestep, progress=progress, device=device)
+        finally:
+            self.encoder_.cpu()
+
+    def transform(self, X: Any) -> np.ndarray:
+        """Instance representations (N, out_dim) float32 of the series of X."""
+        return self.encode(X)
+
+    @property
+    def _n_features_out(self) -> int:
+        return self.encoder_.out_dim
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "encoder_")
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.three_d_array = True
+        tags.transformer_tags.preserves_dtype = ["float32"]  # the output is always float32
+        return tags
+
+    def _fitted_state(self) -> dict[str, Any]:
+        return {"encoder": {k: v.detach().cpu().clone()
+                            for k, v in self.encoder_.state_dict().items()},
+                "mean": None if self.mean_ is None else torch.from_numpy(self.mean_),
+                "std": None if self.std_ is None else torch.from_numpy(self.std_),
+                "n_channels": self.n_channels_in_, "model_config": self.model_config_,
+                "eval_batch_size": self.eval_batch_size_}
+
+    def _set_fitted(self, state: dict[str, Any]) -> TSRep:
+        self.encoder_ = _build_encoder(state["model_config"], state["n_channels"],
+                                       state["encoder"])
+        self.mean_ = None if state["mean"] is None else state["mean"].numpy().astype(np.float32)
+        self.std_ = None if state["std"] is None else state["std"].numpy().astype(np.float32)
+        self.n_channels_in_ = int(state["n_channels"])
+        self.model_config_ = state["model_config"]
+        self.eval_batch_size_ = int(state["eval_batch_size"])
+        return self
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Weight-normalised (parametrized) modules refuse pickling: keep their state_dict.
+        state = dict(super().__getstate__())  # object.__getstate__ returns __dict__ itself
+        if "encoder_" in state:
+            fitted = self._fitted_state()
+            for key in ("encoder_", "mean_", "std_", "n_channels_in_", "model_config_",
+                        "eval_batch_size_"):
+                state.pop(key)
+            state["_fitted"] = fitted
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        fitted = state.pop("_fitted", None)
+        super().__setstate__(state)
+        if fitted is not None:
+            self._set_fitted(fitted)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the arguments and the fitted encoder to one file (torch.save, tensors and
+        plain values only: TSRep.load reads it with weights_only=True)."""
+        check_is_fitted(self)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        params = {k: _plain(v) for k, v in self.get_params(deep=False).items()}
+        torch.save({"format": SAVE_FORMAT, "params": params, **self._fitted_state()}, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> TSRep:
+        """A fitted TSRep from a file written by save()."""
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(state, dict) or state.get("format") != SAVE_FORMAT:
+            raise ValueError(f"{path} is not a file written by TSRep.save")
+        return cls(**state["params"])._set_fitted(state)
+
+    @classmethod
+    def from_run(cls, run_dir: str | Path, checkpoint: str = "last.ckpt") -> TSRep:
+        """The fitted TSRep of a finished `src.train` run: its encoder weights, the training
+        standardisation statistics saved in the checkpoint, and as `overrides` the run's
+        command-line overrides (so fit() retrains with the run's settings). The training data
+        is not read."""
+        from src.runs import RunError, load_config
+
+        run_dir = Path(run_dir)
+        cfg = load_config(run_dir)
+        path = run_dir / "checkpoints" / checkpoint
+        if not path.exists():
+            raise RunError(f"{path} not found: the run did not finish a checkpoint")
+        if cfg.model.get("encoder") is None:
+            raise RunError(f"{run_dir} is a model={cfg.model.name} run: no trained encoder")
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        stats = ckpt.get("SeriesDataModule", {})
+        mean, std = stats.get("mean"), stats.get("std")
+        if cfg.dataset.standardise and mean is None:
+            raise RunError(f"{path} holds no standardisation statistics (SeriesDataModule mean/"
+                           "std); it predates them: retrain the run")
+        state = {k.removeprefix("encoder."): v for k, v in ckpt["state_dict"].items()
+                 if k.startswith("encoder.")}
+        # Channels: the statistics' size, else the input width of the first conv weight
+        # (the first 3-D tensor that is not a weight-norm magnitude, shaped (out, in, k)).
+        n_channels = len(mean) if mean is not None else next(
+            v.shape[1] for k, v in state.items() if v.ndim == 3 and not k.endswith("original0"))
+        overrides_path = run_dir / ".hydra" / "overrides.yaml"
+        overrides = [o for o in (OmegaConf.load(overrides_path) if overrides_path.exists() else [])
+                     if not o.lstrip("+~").startswith("hydra")]
+        model = cls(overrides=tuple(overrides))
+        return model._set_fitted({
+            "encoder": state, "mean": mean, "std": std, "n_channels": n_channels,
+            "model_config": OmegaConf.to_container(cfg.model, resolve=True),
+            "eval_batch_size": cfg.dataset.eval_batch_size})
+
+
+class _keep_global_state:
+    """Restore torch's thread count and Lightning's seed variables on exit (seed_everything
+    and set_num_threads are global); the RNGs are restored by fork_rng and the rest here."""
+
+    _ENV = ("PL_GLOBAL_SEED", "PL_SEED_WORKERS")
+
+    def __enter__(self) -> None:
+        import random
+
+        self.threads = torch.get_num_threads()
+        self.env = {k: os.environ.get(k) for k in self._ENV}
+        self.py, self.np = random.getstate(), np.random.get_state()
+
+    def __exit__(self, *exc: Any) -> None:
+        import random
+
+        torch.set_num_threads(self.threads)
+        for k, v in self.env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        random.setstate(self.py)
+        np.random.set_state(self.np)
