@@ -18,7 +18,9 @@ graph; slower on series much shorter than the largest dilation).
 from __future__ import annotations
 
 import copy
+import logging
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -146,10 +148,19 @@ def export_onnx(model: Any, path: str | Path, opset: int | None = None) -> Path:
     x = torch.zeros(2, t, module.in_channels)
     lengths = torch.tensor([t, t // 2])
     batch, length = torch.export.Dim("batch"), torch.export.Dim("length")
-    program = torch.onnx.export(module, (x, lengths), dynamo=True, verbose=False,
-                                input_names=["x", "lengths"], output_names=["z"],
-                                dynamic_shapes=({0: batch, 1: length}, {0: batch}),
-                                opset_version=opset)
+    registry_log = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registry_log.level
+    registry_log.setLevel(logging.ERROR)  # "torchvision is not installed" notices
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*axis name.*")
+            warnings.filterwarnings("ignore", message=".*LeafSpec.*")
+            program = torch.onnx.export(module, (x, lengths), dynamo=True, verbose=False,
+                                        input_names=["x", "lengths"], output_names=["z"],
+                                        dynamic_shapes=({0: batch, 1: length}, {0: batch}),
+                                        opset_version=opset)
+    finally:
+        registry_log.setLevel(level)
     program.save(str(path))
     onnx.checker.check_model(str(path))
     return path

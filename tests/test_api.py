@@ -92,6 +92,13 @@ def test_defaults_live_in_the_config():
         TSRep(model="tloss", nn_p=0.5).config()
     with pytest.raises(ValueError, match="cannot compose"):
         TSRep(overrides=["model.nope=1"]).config()
+    from hydra import compose, initialize_config_dir
+
+    from tests.conftest import CONF
+
+    with initialize_config_dir(config_dir=str(CONF / "model"), version_base="1.3"):
+        assert TSRep(max_steps=3).config().trainer.max_steps == 3  # inside another Hydra app
+        assert compose(config_name="raw").name == "raw"  # which is left as it was
 
 
 def test_varying_length_nan_padding_list_and_alone_agree():
