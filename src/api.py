@@ -220,6 +220,9 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         if self.model is not None:
             overrides.append(f"model={self.model}")
         cfg = copy.deepcopy(_compose(tuple(overrides + list(self.overrides or []))))
+        if cfg.model.get("encoder") is None:
+            raise ValueError(f"model={cfg.model.name} has no encoder: TSRep trains the models "
+                             "of conf/model/ with an encoder")
         for name, key in PARAMS.items():
             value = getattr(self, name)
             if value is None:
@@ -243,8 +246,6 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         from src.train import build_system
 
         cfg = self.config()
-        if cfg.model.get("encoder") is None:
-            raise ValueError(f"model={cfg.model.name} has no encoder to train")
         sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
         train = as_series_set(X, "X", min_length=getattr(sampler, "min_length", 1))
         if len(train) < 2:
@@ -281,7 +282,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
                progress: bool = False, device: str | torch.device | None = None
                ) -> np.ndarray | list[np.ndarray]:
         """Representations of X (as in fit, or a SeriesSet): (N, L) float32, or with
-        per_timestep a list of N (T_i, L) arrays (step t: the series cut at t)."""
+        per_timestep a list of N (T_i, L) arrays (for TS-Rep's causal encoder, step t
+        represents the series cut at t)."""
         from src.encode import encode_series
 
         check_is_fitted(self)

@@ -19,6 +19,7 @@ and conf/dataset/npz.yaml.
 
 from __future__ import annotations
 
+import inspect
 import sys
 import time
 from pathlib import Path
@@ -48,13 +49,18 @@ def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
     """Representations of every series of a (standardised) set, in the set's order.
 
     Instance representations (N, L) float32, or with per_timestep a list of N (T_i, L)
-    arrays (step t: the series cut at t). Batched shortest first, in eval mode without
+    arrays (for TS-Rep's causal encoder, step t represents the series cut at t). Batched shortest first, in eval mode without
     gradients (the encoder's mode is restored); `progress` shows a bar over the series when
     there is more than one batch.
     Same numbers as src.represent.encode_set, which has no per-step output or bar.
     """
     was_training = encoder.training
     encoder.eval()
+    if per_timestep and not hasattr(encoder, "per_timestep"):
+        raise ValueError(f"{type(encoder).__name__} has no per-step output (per_timestep)")
+    # CausalCNNEncoder.per_timestep(x) is causal; other encoders' take the lengths too.
+    step_takes_lengths = per_timestep and "lengths" in inspect.signature(
+        encoder.per_timestep).parameters
     device = device or next(encoder.parameters()).device
     lengths = series_set.lengths
     order = np.argsort(lengths, kind="stable")
@@ -67,7 +73,8 @@ def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
             idx = order[lo:lo + batch_size]
             b = collate(series_set, idx.tolist()).to(device)
             if per_timestep:
-                z = encoder.per_timestep(b.x).float().cpu().numpy()  # (B, T, L)
+                z = (encoder.per_timestep(b.x, b.lengths) if step_takes_lengths
+                     else encoder.per_timestep(b.x)).float().cpu().numpy()  # (B, T, L)
                 for j, i in enumerate(idx):
                     out[i] = z[j, :lengths[i]]
             else:
@@ -204,6 +211,9 @@ def encode_run(args: dict[str, Any]) -> dict[str, Any]:
         torch.set_num_threads(int(args["threads"]))
     model = TSRep.from_run(args["run_dir"], **({"checkpoint": args["checkpoint"]}
                                                 if args["checkpoint"] else {}))
+    if args["per_timestep"] and not hasattr(model.encoder_, "per_timestep"):
+        raise DataError(f"per_timestep=true: the run's encoder "
+                        f"({type(model.encoder_).__name__}) has no per-step output")
     read = {**_read_defaults(load_config(args["run_dir"])),
             **{k: args[k] for k in READ_ARGS if k in args}}
     s = read_input(args["input"], model.n_channels_in_, progress=bool(args["progress"]), **read)

@@ -101,6 +101,31 @@ def test_defaults_live_in_the_config():
         assert compose(config_name="raw").name == "raw"  # which is left as it was
 
 
+ENCODER_MODELS = [m for m in sorted(p.stem for p in (REPO / "conf" / "model").glob("*.yaml"))
+                  if compose_cfg([f"model={m}"]).model.get("encoder") is not None]
+TINY = {"tsrep": ["model.encoder.depth=1", "model.encoder.channels=4"],
+        "tloss": ["model.encoder.depth=1", "model.encoder.channels=4"],
+        "ts2vec": ["model.encoder.depth=1", "model.encoder.hidden_dim=4"]}
+
+
+@pytest.mark.parametrize("model", ENCODER_MODELS)
+def test_every_encoder_model_fits_and_transforms(model):
+    X = np.random.default_rng(0).normal(size=(10, 40, 3)).astype(np.float32)
+    X[2, 30:] = np.nan
+    est = TSRep(model=model, max_steps=2, out_dim=3, batch_size=5, threads=1, progress=False,
+                overrides=TINY.get(model, [])).fit(X)
+    z = est.transform(X)
+    assert z.shape == (10, 3) and np.isfinite(z).all()
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(est)).transform(X), z)
+    if hasattr(est.encoder_, "per_timestep"):
+        assert est.encode(X, per_timestep=True)[2].shape == (30, 3)
+
+
+def test_models_without_encoder_are_refused():
+    with pytest.raises(ValueError, match="model=raw has no encoder"):
+        TSRep(model="raw").fit(np.zeros((4, 10, 2)))
+
+
 def test_varying_length_nan_padding_list_and_alone_agree():
     rng = np.random.default_rng(0)
     lengths = [30, 7, 19, 2, 30, 11]
