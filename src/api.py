@@ -393,10 +393,10 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
                            "std); it predates them: retrain the run")
         state = {k.removeprefix("encoder."): v for k, v in ckpt["state_dict"].items()
                  if k.startswith("encoder.")}
-        # Channels: the statistics' size, else the input width of the first conv weight
-        # (the first 3-D tensor that is not a weight-norm magnitude, shaped (out, in, k)).
+        # Channels: the statistics' size, else the input width of the encoder's first weight
+        # ((out, in) or (out, in, k); weight-norm magnitudes, (out, 1, 1), are skipped).
         n_channels = len(mean) if mean is not None else next(
-            v.shape[1] for k, v in state.items() if v.ndim == 3 and not k.endswith("original0"))
+            v.shape[1] for k, v in state.items() if v.ndim >= 2 and not k.endswith("original0"))
         overrides_path = run_dir / ".hydra" / "overrides.yaml"
         overrides = [o for o in (OmegaConf.load(overrides_path) if overrides_path.exists() else [])
                      if not o.lstrip("+~").startswith("hydra")]
