@@ -1,0 +1,121 @@
+"""Score a run on the downstream tasks its dataset config enables: `python -m src.evaluate run_dir=<run>`.
+
+Encodes the run's train and test sets, runs clusterability (train and test), anomaly detection
+and classification (src/evaluation/tasks.py), writes tsne.png / anomaly_roc.png /
+confusion_matrix.png into the run folder, and merges the metrics into <run>/metrics.json
+(atomically) and <run>/tb (scalars, figures, the embedding projector). Extra `key=value`
+arguments override the run's config, e.g. `dataset.eval.cv10=true`.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from src.data.series import DataError, SeriesSet, Splits
+from src.evaluation.tasks import evaluate_predictor, evaluate_representations
+from src.io import merge_json_atomic
+
+
+def represent(representer, s: SeriesSet, batch_size: int) -> np.ndarray:
+    """(N, L) representations of s: a featurizer's transform, else the encoder of a system
+    (or an encoder itself) through src.represent.encode_set."""
+    if hasattr(representer, "transform"):
+        return np.asarray(representer.transform(s))
+    from src.represent import encode_set
+
+    return encode_set(getattr(representer, "encoder", representer), s, batch_size)
+
+
+def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: str | Path
+                         ) -> dict[str, Any]:
+    """Score one run and merge the results into run_dir; return the merged metrics.json object.
+
+    representer: a trained system (with `.encoder`), an encoder, a fitted featurizer with
+    `transform`, or a fitted predictor with only `predict` (DTWKNN: classification only).
+    splits: the datamodule's (standardised) splits. `model.cluster_dim`, if set, is passed to
+    evaluate_representations (PCA before clusterability). The TensorBoard step is metrics.json's
+    "steps" when present, else 0.
+    """
+    from torch.utils.tensorboard import SummaryWriter
+
+    run_dir = Path(run_dir)
+    train, test = splits.train, splits.test
+    if train.labels is None or test.labels is None:
+        raise DataError(f"{train.source}: downstream evaluation needs labelled train and test sets")
+    metrics_path = run_dir / "metrics.json"
+    previous = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    step = int(previous.get("steps") or 0)
+    eval_cfg = cfg.dataset.eval
+    writer = SummaryWriter(log_dir=str(run_dir / "tb"))
+    try:
+        if not hasattr(representer, "transform") and hasattr(representer, "predict"):
+            metrics = evaluate_predictor(representer, train, test, eval_cfg, out_dir=run_dir,
+                                         writer=writer, step=step)
+        else:
+            batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
+            metrics = evaluate_representations(
+                represent(representer, train, batch), train.labels,
+                represent(representer, test, batch), test.labels, train.class_names,
+                eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
+                cluster_dim=cfg.model.get("cluster_dim"))
+        for key, value in metrics.items():
+            if value is not None and np.isfinite(value):
+                writer.add_scalar(key, value, step)
+    finally:
+        writer.close()
+    return merge_json_atomic(metrics_path, metrics)
+
+
+def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None,
+                 datamodule=None) -> dict[str, Any]:
+    """Score the run in run_dir; return its merged metrics.json object.
+
+    Without cfg/system/datamodule, everything is loaded from the run folder (src.runs.load_run).
+    A featurizer model (`model.featurizer` in the config) is refit on the train set, which is
+    deterministic, so a rerun gives the same numbers.
+    """
+    run_dir = Path(run_dir)
+    if cfg is None:
+        cfg = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    if cfg.model.get("featurizer") is not None:
+        from hydra.utils import instantiate
+
+        if datamodule is None:
+            from src.train import build_datamodule
+
+            datamodule = build_datamodule(cfg)
+        splits = Splits(datamodule.train_set, datamodule.test_set)
+        representer = instantiate(cfg.model.featurizer).fit(splits.train)
+    elif system is None or datamodule is None:
+        from src.runs import load_run
+
+        _, representer, splits = load_run(run_dir)  # cfg keeps the caller's overrides
+    else:
+        splits, representer = Splits(datamodule.train_set, datamodule.test_set), system
+    return evaluate_after_train(cfg, representer, splits, run_dir)
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = OmegaConf.from_dotlist(sys.argv[1:] if argv is None else argv)
+    if "run_dir" not in args:
+        raise SystemExit("usage: python -m src.evaluate run_dir=<run folder> [key=value ...]")
+    run_dir = Path(args.pop("run_dir"))
+    config = run_dir / ".hydra" / "config.yaml"
+    if not config.exists():
+        raise SystemExit(f"error: {config} not found; is {run_dir} a run folder?")
+    cfg = OmegaConf.merge(OmegaConf.load(config), args)
+    try:
+        metrics = evaluate_run(run_dir, cfg=cfg)
+    except DataError as e:
+        raise SystemExit(f"error: {e}") from None
+    print(json.dumps(metrics, indent=2, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()

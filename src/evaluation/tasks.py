@@ -1,0 +1,156 @@
+"""All downstream tasks of one method on one dataset, as the dataset's `eval` config enables them.
+
+Flat metric keys: cluster/{nmi,silhouette,dbi} (train representations), cluster_test/* (test
+representations), anomaly/{f1,auroc,fpr95}, classify/acc, classify/cv10_acc.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from sklearn.decomposition import PCA
+from sklearn.metrics import accuracy_score
+from sklearn.model_selection import KFold
+from threadpoolctl import threadpool_limits
+
+from src.data.series import DataError, SeriesSet
+from src.evaluation import plots
+from src.evaluation.anomaly import detect_anomalies
+from src.evaluation.classify import classify
+
+log = logging.getLogger(__name__)
+
+TSNE_PNG = "tsne.png"
+ROC_PNG = "anomaly_roc.png"
+CONFUSION_PNG = "confusion_matrix.png"
+
+
+def _enabled(eval_cfg: Mapping, key: str):
+    if key not in eval_cfg:
+        raise KeyError(f"the dataset's eval config has no {key!r} (expected keys: "
+                       "nominal_class, classify, cv10)")
+    return eval_cfg[key]
+
+
+def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
+                             y_test: np.ndarray, class_names: list[str], eval_cfg: Mapping,
+                             seed: int, out_dir: str | Path | None = None, writer=None,
+                             step: int = 0, cluster_dim: int | None = None) -> dict[str, float]:
+    """Run clusterability (train and test), then anomaly detection and classification where
+    eval_cfg enables them; return the flat metrics.
+
+    z_train (N, L), y_train (N,), z_test (M, L), y_test (M,) int class indices.
+    eval_cfg: {nominal_class: class name or None, classify: bool, cv10: bool}.
+    out_dir: where to write tsne.png, anomaly_roc.png, confusion_matrix.png (None: no files).
+    writer: a torch.utils.tensorboard.SummaryWriter for the figures and the embedding projector.
+    cluster_dim: if set and z has more columns, clusterability runs on the first cluster_dim
+    principal components (PCA fit on train, seeded) -- a full-covariance GMM on thousands of
+    features (raw values, MiniRocket) is infeasible. The other tasks use z as it is.
+
+    BLAS and OpenMP run single-threaded here: the matrices are small (L x L covariances), and
+    on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
+    slower with 2 threads); one thread also makes the numbers independent of the machine.
+    """
+    with threadpool_limits(limits=1):
+        return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir,
+                         writer, step, cluster_dim)
+
+
+def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
+              step, cluster_dim) -> dict[str, float]:
+    from src.evaluation.cluster import clusterability
+
+    y_train, y_test = np.asarray(y_train), np.asarray(y_test)
+    z_train, z_test = np.asarray(z_train), np.asarray(z_test)
+    figures: dict[str, tuple[str, object]] = {}
+    metrics: dict[str, float] = {}
+    n_clusters = len(class_names)
+    c_train, c_test = _reduce(z_train, z_test, cluster_dim, seed)
+    for prefix, z, y in (("cluster", c_train, y_train), ("cluster_test", c_test, y_test)):
+        for key, value in clusterability(z, y, n_clusters=n_clusters, seed=seed).items():
+            metrics[f"{prefix}/{key}"] = None if value is None else float(value)
+
+    nominal = _enabled(eval_cfg, "nominal_class")
+    if nominal is not None:
+        nominal = _class_index(class_names, nominal)
+        result = detect_anomalies(z_train, y_train, z_test, y_test, nominal)
+        metrics.update(result.metrics())
+        if out_dir is not None or writer is not None:
+            figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(result.fpr, result.tpr,
+                                                                result.auroc, result.fpr95))
+
+    if _enabled(eval_cfg, "classify"):
+        result = classify(z_train, y_train, z_test, y_test, cv10=bool(_enabled(eval_cfg, "cv10")))
+        log.info("SVM: %s", result.info)
+        metrics.update(result.metrics())
+        if out_dir is not None or writer is not None:
+            figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
+                y_test, result.predicted, class_names))
+
+    if out_dir is not None or writer is not None:
+        figures["tsne"] = (TSNE_PNG, plots.tsne_figure(z_train, y_train, z_test, y_test,
+                                                       class_names, seed))
+        _emit(figures, out_dir, writer, step)
+        if writer is not None:
+            plots.log_embedding(writer, z_test, y_test, class_names, step=step)
+    return metrics
+
+
+def evaluate_predictor(predictor, train: SeriesSet, test: SeriesSet, eval_cfg: Mapping,
+                       out_dir: str | Path | None = None, writer=None, step: int = 0
+                       ) -> dict[str, float]:
+    """Classification only, for a method that predicts labels without representations (DTWKNN).
+
+    predictor: fitted on `train`; predict(SeriesSet) -> (N,), clone() -> an unfitted copy with
+    fit(SeriesSet) -> self. cv10: a clone refit on each of KFold(10) (no shuffling) over
+    train + test in that order.
+    """
+    metrics: dict[str, float] = {}
+    if not _enabled(eval_cfg, "classify"):
+        return metrics
+    predicted = predictor.predict(test)
+    metrics["classify/acc"] = float(accuracy_score(test.labels, predicted))
+    if _enabled(eval_cfg, "cv10"):
+        both = SeriesSet(train.series + test.series, np.concatenate([train.labels, test.labels]),
+                         train.class_names, source=f"{train.source} + {test.source}")
+        scores = []
+        for fit_idx, score_idx in KFold(n_splits=10).split(np.arange(len(both))):
+            fold = predictor.clone().fit(_subset(both, fit_idx))
+            part = _subset(both, score_idx)
+            scores.append(accuracy_score(part.labels, fold.predict(part)))
+        metrics["classify/cv10_acc"] = float(np.mean(scores))
+    if out_dir is not None or writer is not None:
+        fig = plots.confusion_figure(test.labels, predicted, test.class_names)
+        _emit({"confusion_matrix": (CONFUSION_PNG, fig)}, out_dir, writer, step)
+    return metrics
+
+
+def _reduce(z_train: np.ndarray, z_test: np.ndarray, dim: int | None, seed: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    if dim is None or z_train.shape[1] <= dim:
+        return z_train, z_test
+    pca = PCA(n_components=min(dim, *z_train.shape), random_state=seed).fit(z_train)
+    return pca.transform(z_train), pca.transform(z_test)
+
+
+def _class_index(class_names: list[str], name) -> int:
+    """Index of the class called `name`, compared as text (YAML `2` matches class "2")."""
+    names = [str(c) for c in class_names]
+    if str(name) not in names:
+        raise DataError(f"eval.nominal_class: no class named {str(name)!r}; the classes are {names}")
+    return names.index(str(name))
+
+
+def _subset(s: SeriesSet, idx: np.ndarray) -> SeriesSet:
+    return SeriesSet([s.series[i] for i in idx], s.labels[idx], s.class_names, s.source)
+
+
+def _emit(figures: dict, out_dir, writer, step: int) -> None:
+    for tag, (filename, fig) in figures.items():
+        if out_dir is not None:
+            plots.save_figure(fig, Path(out_dir) / filename)
+        if writer is not None:
+            plots.log_figure(writer, f"eval/{tag}", fig, step)

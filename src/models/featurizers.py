@@ -1,0 +1,134 @@
+"""Reference rows without representation learning: raw values, MiniRocket features, 1-NN DTW.
+
+Each is fit on a train SeriesSet without gradient steps. They take the sets as given: in a run,
+the datamodule's splits, standardised per channel with train statistics like every method's.
+RawFeatures and MiniRocketFeatures: transform(SeriesSet) -> (N, D) float32, scored by the same
+tasks as learned representations. DTWKNN: predict(SeriesSet) -> (N,) labels, classification only.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from src.data.series import DataError, SeriesSet
+
+
+def resample(x: np.ndarray, length: int) -> np.ndarray:
+    """(T, C) -> (length, C) by linear interpolation on a common [0, 1] time axis."""
+    t = x.shape[0]
+    if t == length:
+        return x
+    if t == 1:
+        return np.repeat(x, length, axis=0)
+    old, new = np.linspace(0.0, 1.0, t), np.linspace(0.0, 1.0, length)
+    return np.stack([np.interp(new, old, x[:, c]) for c in range(x.shape[1])], axis=1
+                    ).astype(x.dtype)
+
+
+class RawFeatures:
+    """Raw values, flattened time-major: (N, T * C).
+
+    Series all of one length T (in train, and the same T in every transformed set) are used as
+    they are; otherwise every series is resampled by linear interpolation to the longest train
+    length.
+    """
+
+    def fit(self, train: SeriesSet) -> RawFeatures:
+        self.length_ = int(train.lengths.max())
+        return self
+
+    def transform(self, s: SeriesSet) -> np.ndarray:
+        series = [resample(x, self.length_) for x in s.series]
+        return np.stack(series).reshape(len(series), -1)
+
+
+class MiniRocketFeatures:
+    """aeon's MiniRocket transform: (N, D), D = 84 * (n_kernels // 84).
+
+    aeon 1.6 has no variable-length MiniRocket (sktime's MiniRocketMultivariateVariable was
+    dropped), so every series is brought to one length, max(longest train series, 9) (9 is
+    MiniRocket's kernel length); a series already of that length is used as it is. Others, by
+    `unequal_length`:
+      "pad":      zeros (= the train mean after standardisation) appended; a longer series (only
+                  possible outside train) is truncated, with a warning;
+      "resample": linear interpolation to that length.
+    """
+
+    def __init__(self, n_kernels: int, max_dilations_per_kernel: int, unequal_length: str,
+                 seed: int, n_jobs: int = 1):
+        if unequal_length not in ("pad", "resample"):
+            raise ValueError(f"unequal_length={unequal_length!r}; choose 'pad' or 'resample'")
+        self.n_kernels = n_kernels
+        self.max_dilations_per_kernel = max_dilations_per_kernel
+        self.unequal_length = unequal_length
+        self.seed = seed
+        self.n_jobs = n_jobs
+
+    def _array(self, s: SeriesSet) -> np.ndarray:
+        """Series as (N, C, length_) float64, aeon's layout."""
+        out = np.zeros((len(s), s.n_channels, self.length_), dtype=np.float64)
+        truncated = 0
+        for i, x in enumerate(s.series):
+            if len(x) != self.length_:
+                if self.unequal_length == "resample":
+                    x = resample(x, self.length_)
+                elif len(x) > self.length_:
+                    x, truncated = x[: self.length_], truncated + 1
+            out[i, :, : len(x)] = x.T
+        if truncated:
+            warnings.warn(f"MiniRocketFeatures: {truncated} series of {s.source} are longer than "
+                          f"the longest train series ({self.length_} steps) and were truncated",
+                          stacklevel=3)
+        return out
+
+    def fit(self, train: SeriesSet) -> MiniRocketFeatures:
+        from aeon.transformations.collection.convolution_based import MiniRocket
+
+        self.length_ = max(int(train.lengths.max()), 9)
+        self.rocket_ = MiniRocket(n_kernels=self.n_kernels,
+                                  max_dilations_per_kernel=self.max_dilations_per_kernel,
+                                  n_jobs=self.n_jobs, random_state=self.seed)
+        self.rocket_.fit(self._array(train))
+        return self
+
+    def transform(self, s: SeriesSet) -> np.ndarray:
+        return np.asarray(self.rocket_.transform(self._array(s)), dtype=np.float32)
+
+
+class DTWKNN:
+    """aeon's 1-nearest-neighbour classifier under DTW, unequal
+    lengths as they are. window: Sakoe-Chiba band as a fraction of the length (None: full).
+    Deterministic: no seed."""
+
+    def __init__(self, window: float | None = None, n_jobs: int = 1):
+        self.window = window
+        self.n_jobs = n_jobs
+
+    def clone(self) -> DTWKNN:
+        """An unfitted copy with the same parameters."""
+        return DTWKNN(window=self.window, n_jobs=self.n_jobs)
+
+    @staticmethod
+    def _aeon(series: list[np.ndarray]) -> list[np.ndarray]:
+        return [np.ascontiguousarray(x.T, dtype=np.float64) for x in series]  # (C, T_i) each
+
+    def fit(self, train: SeriesSet) -> DTWKNN:
+        from aeon.classification.distance_based import KNeighborsTimeSeriesClassifier
+
+        if train.labels is None:
+            raise DataError(f"{train.source}: DTWKNN needs labelled train series")
+        params = {} if self.window is None else {"window": float(self.window)}
+        self.knn_ = KNeighborsTimeSeriesClassifier(distance="dtw", distance_params=params,
+                                                   n_neighbors=1, n_jobs=self.n_jobs)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*unsafe cast.*")
+            self.knn_.fit(self._aeon(train.series), train.labels)
+        return self
+
+    def predict(self, s: SeriesSet) -> np.ndarray:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*unsafe cast.*")
+            return np.asarray(self.knn_.predict(self._aeon(s.series)), dtype=np.int64)
+

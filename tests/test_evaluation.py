@@ -1,0 +1,230 @@
+"""Downstream tasks against answers worked out by hand, and src.evaluate on real run folders."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+from sklearn.metrics import silhouette_score
+from threadpoolctl import threadpool_limits
+
+from src.evaluation import classify as classify_mod
+from src.evaluation.anomaly import (
+    anomaly_metrics,
+    detect_anomalies,
+    fpr_at_tpr,
+    three_sigma_bounds,
+    three_sigma_predict,
+)
+from src.evaluation.classify import C_GRID, classify, fit_svm
+from src.evaluation.cluster import clusterability
+from src.evaluation.tasks import evaluate_representations
+from tests.conftest import REPO, compose_cfg
+
+EVAL_ALL = {"nominal_class": "a", "classify": True, "cv10": True}
+
+
+def _blobs(n_per_class: int, n_classes: int, dim: int, spread: float, seed: int):
+    """Gaussian blobs of unit std, centres `spread` apart along separate axes."""
+    rng = np.random.default_rng(seed)
+    y = np.repeat(np.arange(n_classes), n_per_class)
+    centres = np.zeros((n_classes, dim))
+    centres[np.arange(n_classes), np.arange(n_classes)] = spread
+    return centres[y] + rng.normal(size=(len(y), dim)), y
+
+
+# --- clusterability ------------------------------------------------------------------------
+
+
+def test_separated_clusters_give_nmi_one_and_better_silhouette_than_shuffled_labels():
+    z, y = _blobs(20, 3, 5, spread=50.0, seed=0)
+    shuffled = np.random.default_rng(1).permutation(y)
+    with threadpool_limits(1):  # small matrices: threads only slow the GMM down
+        _check_clusterability(z, y, shuffled)
+
+
+def _check_clusterability(z, y, shuffled):
+    scores = clusterability(z, y, n_clusters=3, seed=0)
+    assert scores["nmi"] == pytest.approx(1.0)
+    assert clusterability(z, shuffled, n_clusters=3, seed=0)["nmi"] < 0.2
+    # The GMM recovers the true clusters, so its Silhouette is the true labels' one ...
+    assert scores["silhouette"] == pytest.approx(silhouette_score(z, y))
+    assert scores["silhouette"] > 0.9
+    assert silhouette_score(z, shuffled) < 0.1
+    # ... and beats structureless data of the same shape.
+    noise = np.random.default_rng(2).normal(size=z.shape)
+    assert scores["silhouette"] > clusterability(noise, y, 3, seed=0)["silhouette"] + 0.5
+
+
+# --- anomaly detection ---------------------------------------------------------------------
+
+# 10 anomalous (positive) scores and 4 nominal ones; the lowest positive ties a negative.
+POS = np.array([10, 9, 8, 7, 6, 5, 4, 3, 2, 1], dtype=float)
+NEG = np.array([5.5, 1, 0, -1], dtype=float)
+
+
+def test_auroc_and_fpr95_of_a_hand_built_score_vector():
+    # AUROC = P(pos > neg) + P(tie) / 2 over 40 pairs: 5 + 9.5 + 10 + 10 = 34.5.
+    # ROC by decreasing threshold: ... (fpr 0.25, tpr 0.9) at threshold 2, then the tie at 1
+    # jumps to (0.5, 1.0). TPR 0.95 lies halfway: FPR = 0.25 + 0.5 * 0.25 = 0.375.
+    is_anomalous = np.r_[np.ones(10, bool), np.zeros(4, bool)]
+    result = anomaly_metrics(is_anomalous, np.r_[POS, NEG], train_scores=np.array([0.0, 1.0]))
+    assert result.auroc == pytest.approx(34.5 / 40)
+    assert result.fpr95 == pytest.approx(0.375)
+
+
+def test_fpr_at_tpr_takes_an_exact_hit_and_interpolates_otherwise():
+    fpr = np.array([0.0, 0.1, 0.2, 0.6, 1.0])
+    tpr = np.array([0.0, 0.5, 0.95, 0.95, 1.0])
+    assert fpr_at_tpr(fpr, tpr, 0.95) == pytest.approx(0.2)  # first point at the level
+    assert fpr_at_tpr(fpr, tpr, 0.7) == pytest.approx(0.1 + (0.2 / 0.45) * 0.1)
+    with pytest.raises(ValueError):
+        fpr_at_tpr(np.array([0.0, 1.0]), np.array([0.0, 0.9]), 0.95)
+
+
+def test_three_sigma_rule_on_a_constructed_case():
+    train = np.array([1.0, 2.0, 3.0, 4.0, 5.0])  # mean 3, population std sqrt(2)
+    low, high = three_sigma_bounds(train)
+    assert (low, high) == pytest.approx((3 - 3 * np.sqrt(2), 3 + 3 * np.sqrt(2)))  # -1.243, 7.243
+    # 7.3 and -1.3 lie outside (with the sample std, ddof=1, the bound is 7.743: 7.3 inside).
+    test = np.array([7.2, 7.3, -1.2, -1.3, 3.0])
+    assert three_sigma_predict(train, test).tolist() == [False, True, False, True, False]
+    # truth: the first four are anomalous -> TP 2, FN 1 (7.2), FP 0 (-1.2 is predicted
+    # nominal), so precision 1, recall 2/3, F1 0.8.
+    truth = np.array([True, True, False, True, False])
+    assert anomaly_metrics(truth, test, train).f1 == pytest.approx(0.8)
+
+
+def test_ocsvm_detector_is_scale_invariant_and_separates_an_offset_class():
+    rng = np.random.default_rng(0)
+    nominal = rng.normal(size=(40, 8)) + 5 * np.eye(8)[0]
+    other = rng.normal(size=(40, 8)) + 5 * np.eye(8)[1]
+    z_train, y_train = np.r_[nominal[:20], other[:20]], np.repeat([0, 1], 20)
+    z_test, y_test = np.r_[nominal[20:], other[20:]], np.repeat([0, 1], 20)
+    result = detect_anomalies(z_train, y_train, z_test, y_test, nominal=0)
+    assert result.auroc > 0.95
+    assert result.is_anomalous.tolist() == (y_test == 1).tolist()
+    # Rows are L2-normalised: rescaling any representation changes no score.
+    scale = rng.uniform(0.1, 10, size=(len(z_test), 1))
+    rescaled = detect_anomalies(z_train * 3, y_train, z_test * scale, y_test, nominal=0)
+    np.testing.assert_allclose(rescaled.scores, result.scores, rtol=1e-6, atol=1e-9)
+
+
+# --- classification ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n_per_class,n_classes,path", [
+    (4, 3, "hard_margin"),    # 12 // 3 = 4 < 5 per class
+    (15, 3, "hard_margin"),   # 45 < 50 in all
+    (5, 10, "grid"),          # 50 // 10 = 5, 50 in all: the first size to get the grid
+    (20, 3, "grid"),
+])
+def test_svm_protocol_path(n_per_class, n_classes, path):
+    z, y = _blobs(n_per_class, n_classes, 12, spread=6.0, seed=0)
+    svm, info = fit_svm(z, y)
+    assert info["path"] == path
+    assert info["n_fit"] == len(y)
+    if path == "hard_margin":
+        assert info["C"] == np.inf and svm.C == np.inf
+    else:
+        assert info["C"] in C_GRID
+
+
+def test_svm_subsamples_large_training_sets_stratified(monkeypatch):
+    monkeypatch.setattr(classify_mod, "MAX_SAMPLES", 60)
+    z, y = _blobs(40, 3, 6, spread=6.0, seed=0)  # 120 > 60
+    svm, info = fit_svm(z, y)
+    assert info == {"path": "grid", "C": svm.C, "n_fit": 60}
+    assert svm.shape_fit_ == (60, 6)  # the best C was refit on the subsample
+
+
+def test_classify_accuracy_and_cv10_on_separable_and_on_random_labels():
+    z, y = _blobs(30, 3, 12, spread=8.0, seed=0)
+    idx = np.random.default_rng(0).permutation(len(y))
+    tr, te = idx[:60], idx[60:]
+    r = classify(z[tr], y[tr], z[te], y[te], cv10=True)
+    assert r.acc == 1.0 and r.cv10_acc == 1.0
+    assert set(r.metrics()) == {"classify/acc", "classify/cv10_acc"}
+    noise = np.random.default_rng(1).normal(size=z.shape)
+    r = classify(noise[tr], y[tr], noise[te], y[te], cv10=False)
+    assert r.acc < 0.7 and r.cv10_acc is None and set(r.metrics()) == {"classify/acc"}
+
+
+# --- every task together -------------------------------------------------------------------
+
+
+def test_evaluate_representations_gives_every_key_and_figures_deterministically(tmp_path):
+    z, y = _blobs(20, 3, 10, spread=8.0, seed=0)
+    idx = np.random.default_rng(0).permutation(len(y))
+    tr, te = idx[:36], idx[36:]
+    runs = [evaluate_representations(z[tr], y[tr], z[te], y[te], ["a", "b", "c"], EVAL_ALL,
+                                     seed=0, out_dir=tmp_path / str(i)) for i in range(2)]
+    assert runs[0] == runs[1]
+    assert set(runs[0]) == {f"{p}/{k}" for p in ("cluster", "cluster_test")
+                            for k in ("nmi", "silhouette", "dbi")} | {
+        "anomaly/f1", "anomaly/auroc", "anomaly/fpr95", "classify/acc", "classify/cv10_acc"}
+    assert runs[0]["classify/acc"] == 1.0 and runs[0]["anomaly/auroc"] > 0.95
+    for name in ("tsne.png", "anomaly_roc.png", "confusion_matrix.png"):
+        assert (tmp_path / "0" / name).read_bytes()[:4] == b"\x89PNG"
+    off = evaluate_representations(z[tr], y[tr], z[te], y[te], ["a", "b", "c"],
+                                   {"nominal_class": None, "classify": False, "cv10": False}, 0)
+    assert set(off) == {k for k in runs[0] if k.startswith("cluster")}
+    with pytest.raises(ValueError, match="no class named 'd'"):
+        evaluate_representations(z[tr], y[tr], z[te], y[te], ["a", "b", "c"],
+                                 {**EVAL_ALL, "nominal_class": "d"}, 0)
+
+
+def test_cluster_dim_reduces_only_clusterability():
+    z, y = _blobs(20, 2, 300, spread=10.0, seed=0)
+    cfg = {"nominal_class": "a", "classify": True, "cv10": False}
+    full = evaluate_representations(z[::2], y[::2], z[1::2], y[1::2], ["a", "b"], cfg, 0)
+    small = evaluate_representations(z[::2], y[::2], z[1::2], y[1::2], ["a", "b"], cfg, 0,
+                                     cluster_dim=5)
+    assert small["cluster/nmi"] == pytest.approx(1.0)
+    assert small["cluster/silhouette"] != pytest.approx(full["cluster/silhouette"])
+    assert {k: v for k, v in small.items() if not k.startswith("cluster")} == {
+        k: v for k, v in full.items() if not k.startswith("cluster")}
+
+
+# --- src.evaluate on run folders ------------------------------------------------------------
+
+
+def _featurizer_run(tmp_path, model: str, dataset: str = "basicmotions"):
+    run = tmp_path / model
+    (run / ".hydra").mkdir(parents=True)
+    cfg = compose_cfg([f"model={model}", f"dataset={dataset}"])
+    (run / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    (run / "metrics.json").write_text(json.dumps({"model": model, "steps": 0}))
+    return run
+
+
+def test_src_evaluate_cli_on_a_featurizer_run_adds_every_key_twice_identically(tmp_path):
+    run = _featurizer_run(tmp_path, "raw")
+    cmd = [sys.executable, "-m", "src.evaluate", f"run_dir={run}"]
+    first = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["model"] == "raw"  # merged, not replaced
+    for key in ("cluster/nmi", "cluster_test/nmi", "anomaly/f1", "anomaly/auroc",
+                "anomaly/fpr95", "classify/acc"):
+        assert isinstance(metrics[key], float), key
+    assert "classify/cv10_acc" not in metrics  # basicmotions: cv10 false
+    assert (run / "tsne.png").exists() and list((run / "tb").glob("events.out.tfevents.*"))
+    from src.evaluate import evaluate_run
+
+    assert evaluate_run(run) == metrics
+
+
+def test_dtw_knn_run_is_classification_only(tmp_path):
+    from src.evaluate import evaluate_run
+
+    run = _featurizer_run(tmp_path, "dtw_knn")
+    metrics = evaluate_run(run, cfg=OmegaConf.merge(
+        OmegaConf.load(run / ".hydra" / "config.yaml"), {"dataset": {"eval": {"cv10": True}}}))
+    assert set(metrics) == {"model", "steps", "classify/acc", "classify/cv10_acc"}
+    assert metrics["classify/acc"] >= 0.8
+    assert (run / "confusion_matrix.png").exists() and not (run / "tsne.png").exists()
