@@ -22,12 +22,22 @@ from src.losses.ts2vec import (
     instance_contrastive_loss,
     temporal_contrastive_loss,
 )
-from src.sampling.crops import TS2VecCropSampler
+from src.losses.tstcc import nt_xent_loss, temporal_contrast_loss, tstcc_loss
+from src.sampling.crops import TS2VecCropSampler, TSTCCAugmentSampler
 from src.sampling.tloss import TLossSampler
 from src.sampling.tsrep import TSRepSampler
 from tests.conftest import REPO, compose_cfg
 
-BASELINES = ["tloss", "ts2vec"]
+BASELINES = ["tloss", "ts2vec", "tstcc"]
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """These small models run faster on one thread, and the machine is shared."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
 
 
 def _traceable(lengths: list[int], offset: int = 0) -> list[np.ndarray]:
@@ -312,6 +322,152 @@ def test_ts2vec_encoder_is_the_running_mean_of_the_weights():
     assert not any(p.requires_grad for p in system.encoder.parameters())
 
 
+# TS-TCC ----------------------------------------------------------------------------------------
+
+def test_tstcc_losses_hand_computed():
+    # Temporal contrast, K = 1, B = 2, C = 1: logits [i, j] = z_i p_j, positive j = i.
+    preds, targets = torch.tensor([[[1.0], [2.0]]]), torch.tensor([[[1.0], [-1.0]]])
+    expected_tc = (_nll([1.0, 2.0], 0) + _nll([-1.0, -2.0], 1)) / 2
+    assert abs(float(temporal_contrast_loss(preds, targets)) - expected_tc) < 1e-6
+    # NT-Xent, B = 2: rows a, b (view 1), c, d (view 2); cosine similarities / tau.
+    z1, z2 = torch.tensor([[1.0, 0.0], [0.0, 1.0]]), torch.tensor([[1.0, 1.0], [0.0, 1.0]])
+    tau, r = 0.5, 1 / math.sqrt(2)
+    # a: (b 0, c r, d 0) pos c; b: (a 0, c r, d 1) pos d; c: (a r, b r, d r) pos a;
+    # d: (a 0, b 1, c r) pos b.
+    expected_cc = (_nll([0, r / tau, 0], 1) + _nll([0, r / tau, 1 / tau], 2)
+                   + _nll([r / tau] * 3, 0) + _nll([0, 1 / tau, r / tau], 1)) / 4
+    assert abs(float(nt_xent_loss(z1, z2, tau)) - expected_cc) < 1e-5
+    total = tstcc_loss(preds, targets, preds, targets, z1, z2, temperature=tau, tc_weight=1.0,
+                       cc_weight=0.7)
+    assert abs(float(total) - (2 * expected_tc + 0.7 * expected_cc)) < 1e-5
+
+
+def _ramp_batch(lengths: list[int], channels: int = 3) -> SeriesBatch:
+    """Channel c holds (step + 1) * (c + 1): any reordering of steps can be read back."""
+    series = [np.arange(1, t + 1, dtype=np.float32)[:, None] * np.arange(1, channels + 1)
+              for t in lengths]
+    return _batch(series)
+
+
+def test_tstcc_augmentations_touch_every_channel():
+    g = torch.Generator().manual_seed(0)
+    batch = _ramp_batch([40, 17, 3, 1, 25])
+    sampler = TSTCCAugmentSampler(scale_loc=2.0, scale_sigma=1.1, jitter_sigma=0.0,
+                                  max_segments=8)
+    n_segments = set()
+    for _ in range(100):
+        v = sampler(batch, g)
+        for i, t in enumerate(batch.lengths.tolist()):
+            x, weak, strong = batch.x[i, :t], v.x1[i, :t], v.x2[i, :t]
+            # Weak: one scaling factor per channel, constant over time, different per channel.
+            factor = weak / x
+            torch.testing.assert_close(factor, factor[:1].expand_as(factor))
+            assert t == 1 or len(set(factor[0].tolist())) == 3
+            # Strong: the same segment permutation of the steps in every channel.
+            steps = strong / torch.arange(1, 4)
+            torch.testing.assert_close(steps, steps[:, :1].expand_as(steps))
+            order = steps[:, 0].round().long() - 1
+            assert sorted(order.tolist()) == list(range(t))
+            n_segments.add(1 + int((order[1:] != order[:-1] + 1).sum()))
+            assert not v.x1[i, t:].any() and not v.x2[i, t:].any()
+    assert n_segments == set(range(1, 8))  # 1 .. max_segments - 1 segments
+    jittered = TSTCCAugmentSampler(2.0, 1.1, 0.8, 8)(batch, g)
+    noise = jittered.x2[0] - torch.sort(jittered.x2[0], dim=0).values  # nonzero in every channel
+    assert (noise.abs().sum(0) > 0).all()
+
+
+def test_tstcc_augmentations_differ_between_batches_in_the_datamodule():
+    from src.train import build_datamodule
+
+    dm = build_datamodule(compose_cfg(["model=tstcc", "paths.output_dir=unused"]))
+    loader = dm.train_dataloader()
+    epochs = []
+    for _ in range(2):  # two passes: epochs 0 and 1
+        seen = {}
+        for v in loader:
+            assert not torch.allclose(v.x1, v.batch.x) and not torch.allclose(v.x2, v.batch.x)
+            for r, i in enumerate(v.batch.index.tolist()):
+                seen[i] = (v.batch.x[r], v.x1[r], v.x2[r])
+        epochs.append(seen)
+    common = set(epochs[0]) & set(epochs[1])
+    assert len(common) >= 30
+    for i in common:  # the same series, augmented afresh in the next epoch
+        (x_a, weak_a, strong_a), (x_b, weak_b, strong_b) = epochs[0][i], epochs[1][i]
+        assert torch.equal(x_a, x_b)
+        assert not torch.allclose(weak_a, weak_b) and not torch.allclose(strong_a, strong_b)
+
+
+def _small_tstcc(seed: int = 0):
+    from src.models.tstcc import TemporalContrast, TSTCCEncoder
+    from src.systems.tstcc import TSTCCSystem
+
+    torch.manual_seed(seed)
+    enc = TSTCCEncoder(in_channels=3, out_dim=8, kernel_size=4, stride=1, dropout=0.0,
+                       hidden_channels=(4, 6))
+
+    def tc(channels):
+        return TemporalContrast(channels, hidden_dim=8, timesteps=3, depth=1, heads=2,
+                                mlp_dim=8, dropout=0.0)
+
+    loss = lambda *a: tstcc_loss(*a, temperature=0.2, tc_weight=1.0, cc_weight=0.7)  # noqa: E731
+    return TSTCCSystem(enc, loss, torch.optim.Adam, n_train=1, seed=seed, temporal_contrast=tc)
+
+
+def test_tstcc_context_ends_leave_k_targets_inside_each_series():
+    system = _small_tstcc()
+    lengths = torch.tensor([3, 10, 7])
+    seen = set()
+    for _ in range(300):
+        t = system.context_ends(lengths, k=2)
+        assert (t >= 0).all() and (t + 2 <= lengths - 1).all()
+        seen.add(int(t[1]))
+    assert seen == set(range(8))
+    equal = {int(system.context_ends(torch.tensor([9, 9]), 3)[0]) for _ in range(300)}
+    assert equal == set(range(6))  # the reference's randint(T' - k)
+
+
+def test_tstcc_context_transformer_honours_lengths():
+    from src.models.tstcc import SeqTransformer
+
+    torch.manual_seed(0)
+    tr = SeqTransformer(channels=5, dim=8, depth=2, heads=2, mlp_dim=8, dropout=0.0).eval()
+    seq = torch.randn(3, 9, 5)
+    lengths = torch.tensor([9, 4, 1])
+    with torch.no_grad():
+        batched = tr(seq, lengths)
+        alone = torch.cat([tr(seq[i:i + 1, :n], lengths[i:i + 1])
+                           for i, n in enumerate(lengths.tolist())])
+    torch.testing.assert_close(batched, alone, rtol=1e-5, atol=1e-6)
+
+
+def test_tstcc_training_mode_statistics_ignore_padding():
+    system = _small_tstcc()
+    enc = system.encoder.train()
+    x, lengths = pad_series([torch.randn(30, 3), torch.randn(11, 3), torch.randn(2, 3)])
+    garbage = x.clone()
+    garbage[1, 11:], garbage[2, 2:] = 50.0, -7.0
+    h, lf = enc.features(x, lengths)
+    h_g, _ = enc.features(garbage, lengths)
+    for i, n in enumerate(lf.tolist()):
+        torch.testing.assert_close(h[i, :, :n], h_g[i, :, :n])
+    bn = enc.blocks[0].bn
+    assert bn.num_batches_tracked == 2
+
+
+def test_tstcc_a_few_optimiser_steps_lower_the_loss():
+    system = _small_tstcc()
+    g = torch.Generator().manual_seed(0)
+    batch = _batch([(torch.randn(30, 3, generator=g) * (i + 1)).numpy() for i in range(8)])
+    views = TSTCCAugmentSampler(2.0, 1.1, 0.8, 8)(batch, g)
+
+    def loss():
+        system.tc_generator.manual_seed(0)  # the same context ends at every evaluation
+        return system.compute_loss(views)
+
+    first, last = _steps_lower(loss, system.parameters(), steps=30)
+    assert last < 0.8 * first
+
+
 # Every baseline encoder, as its config builds it ---------------------------------------------
 
 def _encoder(name: str, in_channels: int = 4):
@@ -338,17 +494,28 @@ def test_encoder_padded_batch_equals_each_series_alone(name):
     torch.testing.assert_close(with_garbage, batched, rtol=1e-4, atol=1e-5)
 
 
-# CLI runs: each method on each bundled dataset once -------------------------------------------
+# CLI runs: each method on each bundled dataset once, one Hydra multirun (one start-up) -----------
 
-@pytest.mark.parametrize("model,dataset", [(m, d) for m in BASELINES
-                                           for d in ("basicmotions", "japanesevowels")])
-def test_cli_run_writes_finite_metrics(tmp_path, model, dataset):
-    run_dir = tmp_path / f"{model}-{dataset}"
-    cmd = [sys.executable, "-m", "src.train", f"model={model}", f"dataset={dataset}",
-           "trainer.max_steps=20", "dataset.batch_size=8", "eval.after_train=false", "threads=1",
-           f"hydra.run.dir={run_dir}"]
-    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+DATASETS = ["basicmotions", "japanesevowels"]
+
+
+@pytest.fixture(scope="module")
+def cli_runs(tmp_path_factory):
+    sweep = tmp_path_factory.mktemp("baselines")
+    cmd = [sys.executable, "-m", "src.train", "-m", f"model={','.join(BASELINES)}",
+           f"dataset={','.join(DATASETS)}", "trainer.max_steps=20", "dataset.batch_size=8",
+           "eval.after_train=false", "threads=1", f"hydra.sweep.dir={sweep}",
+           "hydra.sweep.subdir=${model.name}-${dataset.name}"]
+    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+    return sweep, res
+
+
+@pytest.mark.parametrize("model,dataset", [(m, d) for m in BASELINES for d in DATASETS])
+def test_cli_run_writes_finite_metrics(cli_runs, model, dataset):
+    sweep, res = cli_runs
     assert res.returncode == 0, res.stderr[-3000:]
+    run_dir = sweep / f"{model}-{dataset}"
+    assert f"run folder: {run_dir}" in res.stdout
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["model"] == model and metrics["dataset"] == dataset
     assert metrics["steps"] == 20

@@ -84,3 +84,65 @@ class TS2VecCropSampler:
         return CropPair(x1=x1, lengths1=len1, start1=start1, keep1=keep1, x2=x2, lengths2=len2,
                         start2=start2, keep2=keep2, overlap=overlap, offset1=left - e_left,
                         batch=batch)
+
+
+@dataclass
+class AugmentedPair:
+    """TS-TCC's two augmented views of every series of a batch, same lengths as the batch.
+
+    x1 (B, T, C) the weak view (scaling), x2 (B, T, C) the strong view (segment permutation
+    and jitter), both right-zero-padded; lengths (B,).
+    """
+
+    x1: Tensor
+    x2: Tensor
+    lengths: Tensor
+    batch: SeriesBatch
+
+
+class TSTCCAugmentSampler:
+    """TS-TCC's augmentations, drawn afresh for every batch (the reference draws them once, at
+    load time) and applied within each series' own length.
+
+    Weak: scaling, x * s with s ~ N(scale_loc, scale_sigma) per series and channel (the cited
+    augmentation's layout; the reference's transposed call draws one factor per step shared by
+    the channels). Strong: the series cut into n ~ U{1, max_segments - 1} segments (at most
+    t_i; n - 1 distinct cut points among steps 1 .. t_i - 1, so no segment is empty), the
+    segments put in a random order, the same for every channel (the reference copies channel 0
+    into every channel), then jitter x + N(0, jitter_sigma) per value.
+    """
+
+    min_length = 1
+
+    def __init__(self, scale_loc: float, scale_sigma: float, jitter_sigma: float,
+                 max_segments: int):
+        if max_segments < 2:
+            raise ValueError(f"max_segments must be >= 2; got {max_segments}")
+        self.scale_loc = scale_loc
+        self.scale_sigma = scale_sigma
+        self.jitter_sigma = jitter_sigma
+        self.max_segments = max_segments
+
+    def permutation(self, t: int, generator: torch.Generator) -> Tensor:
+        """Step order (t,) of a random segment permutation of a series of t steps."""
+        n = min(int(torch.randint(1, self.max_segments, (1,), generator=generator)), t)
+        if n == 1:
+            return torch.arange(t)
+        cuts = (torch.randperm(t - 1, generator=generator)[: n - 1] + 1).sort().values
+        segments = torch.tensor_split(torch.arange(t), cuts)
+        order = torch.randperm(n, generator=generator).tolist()
+        return torch.cat([segments[i] for i in order])
+
+    def __call__(self, batch: SeriesBatch, generator: torch.Generator,
+                 pool: SeriesSet | None = None) -> AugmentedPair:
+        x, lengths = batch.x, batch.lengths
+        b, t_max, c = x.shape
+        valid = (torch.arange(t_max)[None, :] < lengths[:, None])[..., None]  # (B, T, 1)
+        scale = self.scale_loc + self.scale_sigma * torch.randn(b, 1, c, generator=generator)
+        weak = x * scale
+        order = torch.arange(t_max).repeat(b, 1)  # padding stays in place
+        for i, t in enumerate(lengths.tolist()):
+            order[i, :t] = self.permutation(t, generator)
+        strong = torch.gather(x, 1, order[..., None].expand(b, t_max, c))
+        strong = strong + self.jitter_sigma * torch.randn(strong.shape, generator=generator)
+        return AugmentedPair(x1=weak * valid, x2=strong * valid, lengths=lengths, batch=batch)
