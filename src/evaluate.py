@@ -95,7 +95,8 @@ def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None
     elif system is None or datamodule is None:
         from src.runs import load_run
 
-        _, representer, splits = load_run(run_dir)  # cfg keeps the caller's overrides
+        _, representer, datamodule = load_run(run_dir)  # cfg keeps the caller's overrides
+        splits = Splits(datamodule.train_set, datamodule.test_set)
     else:
         splits, representer = Splits(datamodule.train_set, datamodule.test_set), system
     return evaluate_after_train(cfg, representer, splits, run_dir)

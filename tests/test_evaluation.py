@@ -202,21 +202,54 @@ def _featurizer_run(tmp_path, model: str, dataset: str = "basicmotions"):
     return run
 
 
-def test_src_evaluate_cli_on_a_featurizer_run_adds_every_key_twice_identically(tmp_path):
-    run = _featurizer_run(tmp_path, "raw")
+ALL_KEYS = {f"{p}/{k}" for p in ("cluster", "cluster_test") for k in ("nmi", "silhouette", "dbi")
+            } | {"anomaly/f1", "anomaly/auroc", "anomaly/fpr95", "classify/acc"}
+
+
+def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identically(tmp_path):
+    from src.evaluate import evaluate_run
+    from src.train import train
+
+    run = tmp_path / "tsrep"
+    cfg = compose_cfg(["trainer.max_steps=5", "eval.after_train=false", f"paths.output_dir={run}",
+                       "callbacks.clusterability.every_n_epochs=0", "model.bank.warmup_epochs=0",
+                       "model.encoder.depth=3", "model.encoder.channels=16", "threads=1"])
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    train(cfg, run)
+    trained = json.loads((run / "metrics.json").read_text())
     cmd = [sys.executable, "-m", "src.evaluate", f"run_dir={run}"]
-    first = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert first.returncode == 0, first.stderr[-2000:]
+    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
     metrics = json.loads((run / "metrics.json").read_text())
-    assert metrics["model"] == "raw"  # merged, not replaced
-    for key in ("cluster/nmi", "cluster_test/nmi", "anomaly/f1", "anomaly/auroc",
-                "anomaly/fpr95", "classify/acc"):
-        assert isinstance(metrics[key], float), key
-    assert "classify/cv10_acc" not in metrics  # basicmotions: cv10 false
-    assert (run / "tsne.png").exists() and list((run / "tb").glob("events.out.tfevents.*"))
+    assert json.loads(res.stdout) == metrics
+    for key, value in trained.items():  # merged, not replaced
+        if not key.startswith("cluster/"):
+            assert metrics[key] == value, key
+    assert metrics["cluster/nmi"] == pytest.approx(trained["cluster/nmi"])  # same protocol
+    assert ALL_KEYS <= set(metrics) and "classify/cv10_acc" not in metrics  # cv10: false
+    assert all(isinstance(metrics[k], float) for k in ALL_KEYS)
+    for name in ("tsne.png", "anomaly_roc.png", "confusion_matrix.png"):
+        assert (run / name).exists(), name
+    assert (run / "tb" / "projector_config.pbtxt").exists()
+    assert evaluate_run(run) == metrics  # a rerun gives identical numbers
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run / "tb")).Reload()
+    assert ALL_KEYS <= set(events.Tags()["scalars"])
+    assert {"eval/tsne", "eval/anomaly_roc", "eval/confusion_matrix"} <= set(
+        events.Tags()["images"])
+
+
+def test_featurizer_run_reruns_identically(tmp_path):
     from src.evaluate import evaluate_run
 
-    assert evaluate_run(run) == metrics
+    run = _featurizer_run(tmp_path, "raw")
+    first = evaluate_run(run)
+    assert ALL_KEYS <= set(first) and first["model"] == "raw"
+    assert first["classify/acc"] >= 0.85  # measured 0.925
+    assert evaluate_run(run) == first
 
 
 def test_dtw_knn_run_is_classification_only(tmp_path):
