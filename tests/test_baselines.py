@@ -23,12 +23,13 @@ from src.losses.ts2vec import (
     temporal_contrastive_loss,
 )
 from src.losses.tstcc import nt_xent_loss, temporal_contrast_loss, tstcc_loss
+from src.losses.vae import kl_divergence, reconstruction_error, vae_loss
 from src.sampling.crops import TS2VecCropSampler, TSTCCAugmentSampler
 from src.sampling.tloss import TLossSampler
 from src.sampling.tsrep import TSRepSampler
 from tests.conftest import REPO, compose_cfg
 
-BASELINES = ["tloss", "ts2vec", "tstcc"]
+BASELINES = ["tloss", "ts2vec", "tstcc", "incr_vae"]
 
 
 @pytest.fixture(autouse=True)
@@ -382,7 +383,9 @@ def test_tstcc_augmentations_differ_between_batches_in_the_datamodule():
     dm = build_datamodule(compose_cfg(["model=tstcc", "paths.output_dir=unused"]))
     loader = dm.train_dataloader()
     epochs = []
-    for _ in range(2):  # two passes: epochs 0 and 1
+    for epoch in range(2):
+        if hasattr(loader.batch_sampler, "set_epoch"):
+            loader.batch_sampler.set_epoch(epoch)  # as Lightning does at each epoch
         seen = {}
         for v in loader:
             assert not torch.allclose(v.x1, v.batch.x) and not torch.allclose(v.x2, v.batch.x)
@@ -466,6 +469,83 @@ def test_tstcc_a_few_optimiser_steps_lower_the_loss():
 
     first, last = _steps_lower(loss, system.parameters(), steps=30)
     assert last < 0.8 * first
+
+
+# Incr-VAE --------------------------------------------------------------------------------------
+
+def test_vae_loss_hand_computed():
+    x = torch.tensor([[[1.0, 2.0], [3.0, 4.0]], [[1.0, -1.0], [9.0, 9.0]]])  # series 2: 1 step
+    x_hat = torch.tensor([[[0.0, 2.0], [3.0, 2.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    lengths = torch.tensor([2, 1])
+    # 0.5 * squared errors over valid steps: series 1: (1 + 0 + 0 + 4) / 2, series 2: (1 + 1) / 2
+    torch.testing.assert_close(reconstruction_error(x, x_hat, lengths), torch.tensor([2.5, 1.0]))
+    mean, log_var = torch.tensor([[1.0, 0.0], [0.0, 0.0]]), torch.tensor([[0.0, math.log(2.0)],
+                                                                           [0.0, 0.0]])
+    # 0.5 * (m^2 + s^2 - 1 - log s^2): series 1: 0.5 * (1 + (2 - 1 - log 2)), series 2: 0
+    kl = torch.tensor([0.5 * (2 - math.log(2.0)), 0.0])
+    torch.testing.assert_close(kl_divergence(mean, log_var), kl)
+    expected = ((2.5 + 0.5 * float(kl[0])) + 1.0) / 2
+    assert abs(float(vae_loss(x, x_hat, lengths, mean, log_var, beta=0.5)) - expected) < 1e-6
+
+
+def _small_vae():
+    from src.models.vae import GRUDecoder, GRUVAEEncoder
+    from src.systems.vae import VAESystem
+
+    torch.manual_seed(0)
+    enc = GRUVAEEncoder(in_channels=2, hidden_size=16, num_layers=1, out_dim=4,
+                        bidirectional=True)
+
+    def dec(out_channels, latent_dim):
+        return GRUDecoder(out_channels, latent_dim, hidden_size=16, num_layers=1)
+
+    return VAESystem(enc, lambda *a: vae_loss(*a, beta=1.0), torch.optim.Adam, n_train=1,
+                     seed=0, decoder=dec)
+
+
+def _sine_batch() -> SeriesBatch:
+    t = [30, 18, 25, 9, 30, 14]
+    series = [np.stack([np.sin(np.arange(n) / (2 + i)), np.cos(np.arange(n) / (3 + i))], 1)
+              .astype(np.float32) for i, n in enumerate(t)]
+    return _batch(series)
+
+
+def test_vae_a_few_optimiser_steps_lower_the_loss_and_the_reconstruction_improves():
+    system = _small_vae()
+    batch = _sine_batch()
+
+    def loss():
+        x_hat, mean, log_var = system.reconstruct(batch, sample=True)
+        return system.loss(batch.x, x_hat, batch.lengths, mean, log_var)
+
+    def scores() -> tuple[float, float]:
+        """The loss at fixed reparameterisation noise, the reconstruction error from z = mean."""
+        with torch.no_grad():
+            system.noise_generator.manual_seed(123)
+            fixed = float(loss())
+            x_hat, _, _ = system.reconstruct(batch, sample=False)
+            return fixed, float(reconstruction_error(batch.x, x_hat, batch.lengths).mean())
+
+    loss_before, recon_before = scores()
+    opt = torch.optim.Adam(system.parameters(), lr=1e-2)
+    for _ in range(40):  # fresh noise at every step, as in training
+        opt.zero_grad()
+        loss().backward()
+        opt.step()
+    loss_after, recon_after = scores()
+    assert loss_after < 0.7 * loss_before
+    assert recon_after < 0.6 * recon_before
+
+
+def test_vae_decoder_honours_lengths():
+    system = _small_vae().eval()
+    batch = _sine_batch()
+    with torch.no_grad():
+        x_hat, mean, _ = system.reconstruct(batch, sample=False)
+        for i, n in enumerate(batch.lengths.tolist()):
+            alone = system.decoder(mean[i:i + 1], batch.lengths[i:i + 1], n)
+            torch.testing.assert_close(x_hat[i:i + 1, :n], alone, rtol=1e-4, atol=1e-5)
+            assert not x_hat[i, n:].any()
 
 
 # Every baseline encoder, as its config builds it ---------------------------------------------
