@@ -68,7 +68,8 @@ def _class_colours(n: int) -> np.ndarray:
     return cmap(np.arange(n) % cmap.N if n <= 20 else np.linspace(0, 1, n))
 
 
-def roc_figure(fpr: np.ndarray, tpr: np.ndarray, auroc: float, fpr95: float) -> Figure:
+def roc_figure(fpr: np.ndarray, tpr: np.ndarray, auroc: float, fpr95: float,
+               title: str = "Anomaly detection ROC (test)") -> Figure:
     """ROC curve of the anomaly detector with AUROC and the FPR at 95 % TPR marked."""
     fig = _figure(5, 5)
     ax = fig.subplots()
@@ -80,7 +81,7 @@ def roc_figure(fpr: np.ndarray, tpr: np.ndarray, auroc: float, fpr95: float) -> 
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.01)
     ax.legend(loc="lower right")
-    ax.set_title("Anomaly detection ROC (test)")
+    ax.set_title(title)
     return fig
 
 

@@ -75,12 +75,13 @@ def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out
 
     nominal = _enabled(eval_cfg, "nominal_class")
     if nominal is not None:
-        nominal = _class_index(class_names, nominal)
-        result = detect_anomalies(z_train, y_train, z_test, y_test, nominal)
+        k = _class_index(class_names, nominal)
+        result = detect_anomalies(z_train, y_train, z_test, y_test, k)
         metrics.update(result.metrics())
         if out_dir is not None or writer is not None:
-            figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(result.fpr, result.tpr,
-                                                                result.auroc, result.fpr95))
+            figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
+                result.fpr, result.tpr, result.auroc, result.fpr95,
+                title=f"Anomaly detection ROC (test), nominal class {class_names[k]}"))
 
     if _enabled(eval_cfg, "classify"):
         result = classify(z_train, y_train, z_test, y_test, cv10=bool(_enabled(eval_cfg, "cv10")))
