@@ -15,5 +15,11 @@ seed: 0
 # torch intra-op threads; null keeps torch's default (one per physical core).
 threads: null
 
+# Continue the run in hydra.run.dir from checkpoints/last.ckpt (its saved config is reused).
+resume: false
+
+checkpoint:
+  every_n_steps: 500  # also saved at the end; 0 = only at the end
+
 eval:
   after_train: true   # run src.evaluate's downstream tasks at the end of training

@@ -13,12 +13,15 @@ import lightning as L
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
+from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
+from src.callbacks.checkpoint import PeriodicCheckpoint, save_atomic
 from src.callbacks.clusterability import Clusterability
 from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
+from src.runs import RunError
 
 log = logging.getLogger(__name__)
 
@@ -50,33 +53,78 @@ def build_system(cfg: DictConfig, dm: SeriesDataModule) -> L.LightningModule:
         optimizer=instantiate(cfg.model.optimizer), n_train=len(dm.train_set), seed=cfg.seed)
 
 
-def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """Train and score one run in run_dir; returns (and writes) its metrics.json object."""
-    run_dir = Path(run_dir)
-    L.seed_everything(cfg.seed, workers=True, verbose=False)
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
-    dm = build_datamodule(cfg)
-    system = build_system(cfg, dm)
-    callbacks = {name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None}
-    logger = instantiate(cfg.logger, save_dir=str(run_dir))
-    trainer: L.Trainer = instantiate(cfg.trainer, callbacks=list(callbacks.values()),
-                                     logger=logger, default_root_dir=str(run_dir))
-    start = time.perf_counter()
-    trainer.fit(system, datamodule=dm)
-    wall = time.perf_counter() - start
-    trainer.save_checkpoint(run_dir / "checkpoints" / "last.ckpt")
-
-    scoring = sum(c.seconds for c in callbacks.values() if isinstance(c, Clusterability))
-    train_time = wall - scoring
-    metrics: dict[str, Any] = {
+def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int,
+                  train_time: float) -> dict[str, Any]:
+    return {
         "dataset": cfg.dataset.name, "model": cfg.model.name, "seed": cfg.seed,
-        "steps": trainer.global_step, "epochs": trainer.current_epoch,
-        "train_time_s": round(train_time, 3),
-        "steps_per_s": round(trainer.global_step / train_time, 3) if train_time > 0 else None,
+        "steps": steps, "epochs": epochs, "train_time_s": round(train_time, 3),
+        "steps_per_s": round(steps / train_time, 3) if steps and train_time > 0 else None,
         "n_train": len(dm.train_set), "n_test": len(dm.test_set),
         "skipped_inputs": len(dm.splits.skipped),
     }
+
+
+def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """A reference row without representation learning (raw, MiniRocket, DTW-1NN)."""
+    from src.evaluate import evaluate_after_train
+
+    dm = build_datamodule(cfg)
+    featurizer = instantiate(cfg.model.featurizer)
+    start = time.perf_counter()
+    featurizer.fit(dm.train_set)
+    write_json_atomic(run_dir / "metrics.json",
+                      _base_metrics(cfg, dm, 0, 0, time.perf_counter() - start))
+    return evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
+
+
+def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
+    """The config this run trains with. A fresh run saves it as run_dir/run_config.yaml;
+    `resume=true` reloads it from there, so only the run folder has to be named."""
+    path = run_dir / "run_config.yaml"
+    if not cfg.get("resume"):
+        run_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(OmegaConf.to_container(cfg, resolve=False), path)
+        return cfg
+    if not path.exists():
+        raise RunError(f"resume=true, but {path} does not exist: nothing to resume in {run_dir}")
+    saved = OmegaConf.load(path)
+    saved.resume = True
+    saved.paths = cfg.paths
+    return saved
+
+
+def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """Train and score one run in run_dir; returns (and writes) its metrics.json object.
+
+    `resume=true` continues the run in run_dir from checkpoints/last.ckpt and ends exactly as
+    an uninterrupted run with the same seed would.
+    """
+    run_dir = Path(run_dir)
+    cfg = _run_config(cfg, run_dir)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
+    if cfg.model.get("featurizer") is not None:
+        return _fit_featurizer(cfg, run_dir)
+    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    if cfg.resume and not ckpt.exists():
+        raise RunError(f"resume=true, but {ckpt} does not exist: the run saved no checkpoint")
+    dm = build_datamodule(cfg)
+    system = build_system(cfg, dm)
+    callbacks = {name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None}
+    callbacks["timer"] = Timer(verbose=False)
+    callbacks["checkpoint"] = PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)
+    logger = instantiate(cfg.logger, save_dir=str(run_dir))
+    trainer: L.Trainer = instantiate(cfg.trainer, callbacks=list(callbacks.values()),
+                                     logger=logger, default_root_dir=str(run_dir))
+    trainer.fit(system, datamodule=dm, ckpt_path=str(ckpt) if cfg.resume else None)
+    save_atomic(trainer, ckpt)
+    if not trainer.is_global_zero:
+        return {}
+
+    scoring = sum(c.seconds for c in callbacks.values() if isinstance(c, Clusterability))
+    train_time = callbacks["timer"].time_elapsed("train") - scoring
+    metrics = _base_metrics(cfg, dm, trainer.global_step, trainer.current_epoch, train_time)
     for c in callbacks.values():
         if isinstance(c, Clusterability):
             metrics.update(c.final)
@@ -101,9 +149,12 @@ def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         metrics = train(cfg, run_dir)
-    except DataError as e:
+    except (DataError, RunError) as e:
         raise SystemExit(f"error: {e}") from None
-    print(summary_line(run_dir, metrics))
+    except FloatingPointError as e:
+        raise SystemExit(f"error: {e} ({run_dir / 'checkpoints' / 'last.ckpt'})") from None
+    if metrics:  # rank 0
+        print(summary_line(run_dir, metrics))
 
 
 if __name__ == "__main__":

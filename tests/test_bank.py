@@ -75,7 +75,10 @@ def test_replacement_is_detached_and_from_the_bank():
     assert not picked.any() and torch.equal(z_keep.grad, torch.ones(2, 3))
 
 
-def test_bernoulli_per_batch_vs_per_sample():
+def test_bernoulli_per_batch_vs_per_sample(monkeypatch):
+    # The draws are keyed by the global step: emulate a trainer stepping.
+    step = iter(range(10**6))
+    monkeypatch.setattr(TripletSystem, "global_step", property(lambda self: next(step)))
     per_batch, per_sample = _system(0.5), _system(0.5, per_sample=True, n_train=40)
     per_batch.bank.replace_all(torch.randn(6, 3))
     per_sample.bank.replace_all(torch.randn(40, 3))

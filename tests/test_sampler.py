@@ -20,7 +20,7 @@ def _batch(lengths: list[int]) -> SeriesBatch:
 def _draws(n: int, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     sampler = TSRepSampler(0.3, 0.7)
-    for k in range(n):
+    for _ in range(n):
         b = int(torch.randint(2, 9, (1,), generator=g))
         lengths = torch.randint(2, 120, (b,), generator=g).tolist()
         batch = _batch(lengths)
@@ -101,3 +101,33 @@ def test_too_short_or_too_small_batches_are_refused():
         TSRepSampler(0.3, 0.7)(_batch([1, 50]), torch.Generator())
     with pytest.raises(ValueError, match="at least 2 series"):
         TSRepSampler(0.3, 0.7)(_batch([50]), torch.Generator())
+
+
+def test_epoch_batches_cover_each_epoch_once_and_resume_exactly():
+    from src.data.sampling_order import EpochBatches
+
+    full = EpochBatches(43, 8, drop_last=True, seed=3)
+    epochs = []
+    for e in range(3):
+        full.set_epoch(e)
+        epochs.append(list(full))
+    for batches in epochs:
+        idx = [i for b in batches for _, _, i in b]
+        assert len(batches) == 5 and len(set(idx)) == 40  # ragged tail of 3 dropped
+    assert epochs[0] != epochs[1]  # reshuffled every epoch
+    flat = [b for batches in epochs for b in batches]
+    resumed = EpochBatches(43, 8, drop_last=True, seed=3)
+    resumed.resume_at(7)  # 7 steps done: epoch 1, batch 2
+    replay = list(resumed)
+    resumed.set_epoch(2)
+    replay += list(resumed)
+    assert replay == flat[7:]
+
+
+def test_epoch_batches_split_ranks_without_overlap():
+    from src.data.sampling_order import EpochBatches
+
+    ranks = [list(EpochBatches(40, 4, True, seed=0, rank=r, world_size=2)) for r in (0, 1)]
+    assert len(ranks[0]) == len(ranks[1]) == 5
+    seen = [i for r in ranks for b in r for _, _, i in b]
+    assert sorted(seen) == list(range(40))

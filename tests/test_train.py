@@ -99,4 +99,5 @@ def test_cli_run_writes_every_output(tmp_path, dataset):
     assert ckpt["global_step"] == 30
     assert ckpt["optimizer_states"] and "bank.values" in ckpt["state_dict"]
     assert any(k.startswith("encoder.") for k in ckpt["state_dict"])
-    assert "sample_generator" in ckpt["SeriesDataModule"]
+    assert ckpt["SeriesDataModule"]["global_step"] == 30
+    assert ckpt["SeriesDataModule"]["mean"].shape == (6 if dataset == "basicmotions" else 12,)

@@ -15,7 +15,8 @@ class Clusterability(L.Callback):
     `every_n_epochs` epochs and at the end of training, logged as cluster/*.
 
     `final` holds the end-of-training scores; `seconds` the time spent scoring (kept out of
-    the reported training time).
+    the reported training time, and saved in checkpoints so a resumed run counts it too).
+    Under DDP the train set is encoded by all ranks together and scored on rank 0.
     """
 
     def __init__(self, every_n_epochs: int, seed: int):
@@ -30,12 +31,20 @@ class Clusterability(L.Callback):
         if train.labels is None:
             return {}
         z = train_representations(trainer, pl_module)
+        if not trainer.is_global_zero:
+            return {}
         scores = clusterability(z, train.labels, train.n_classes, self.seed)
         logged = {f"cluster/{k}": v for k, v in scores.items() if v is not None}
         if trainer.logger is not None:
             trainer.logger.log_metrics(logged, step=trainer.global_step)
         self.seconds += time.perf_counter() - start
         return {f"cluster/{k}": v for k, v in scores.items()}
+
+    def state_dict(self) -> dict[str, float]:
+        return {"seconds": self.seconds}
+
+    def load_state_dict(self, state: dict[str, float]) -> None:
+        self.seconds = state["seconds"]
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if self.every_n_epochs > 0 and (trainer.current_epoch + 1) % self.every_n_epochs == 0:

@@ -4,19 +4,59 @@ from __future__ import annotations
 
 import lightning as L
 import numpy as np
+import torch
 
+from src.data.series import SeriesSet
 from src.represent import encode_set
+
+
+def gather_rows(pl_module: L.LightningModule, index: torch.Tensor, z: torch.Tensor,
+                n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """All ranks' (index (B,), z (B, L)) rows, duplicates dropped: -> (index (M,), z (M, L)).
+
+    Single process: returned as given. Collective under DDP: every rank must call it.
+    """
+    if pl_module.trainer is None or pl_module.trainer.world_size == 1:
+        return index, z
+    all_index = pl_module.all_gather(index).reshape(-1)
+    all_z = pl_module.all_gather(z).reshape(-1, z.shape[-1])
+    keep = torch.zeros(n, dtype=torch.bool, device=all_index.device)
+    first = torch.full((n,), -1, dtype=torch.long, device=all_index.device)
+    # first occurrence of each train index
+    order = torch.arange(len(all_index), device=all_index.device)
+    first.scatter_reduce_(0, all_index, order, reduce="amin", include_self=False)
+    keep[all_index] = True
+    rows = first[keep]
+    return all_index[rows], all_z[rows]
 
 
 def train_representations(trainer: L.Trainer, pl_module: L.LightningModule) -> np.ndarray:
     """(N_train, L) representations of the standardised train set with the current weights.
 
-    Encoded once per global step however many callbacks ask (eval mode, no grad).
+    Encoded once per global step however many callbacks ask (eval mode, no grad). Under DDP
+    each rank encodes a shard (padded to equal size by repeating indices, as a distributed
+    sampler does), the shards are gathered and the duplicates dropped, so every rank holds
+    the same table; this is collective: every rank must call it.
     """
     cache = getattr(pl_module, "_train_reps_cache", None)
     if cache is not None and cache[0] == trainer.global_step:
         return cache[1]
     dm = trainer.datamodule
-    z = encode_set(pl_module.encoder, dm.train_set, dm.eval_batch_size)
+    train: SeriesSet = dm.train_set
+    n, world = len(train), trainer.world_size
+    if world == 1:
+        z = encode_set(pl_module.encoder, train, dm.eval_batch_size)
+    else:
+        per_rank = -(-n // world)
+        shard = (torch.arange(per_rank) * world + trainer.global_rank) % n  # pads by repeating
+        part = encode_set(pl_module.encoder,
+                          SeriesSet([train.series[i] for i in shard], None, [], train.source),
+                          dm.eval_batch_size)
+        device = pl_module.device
+        index, rows = gather_rows(pl_module, shard.to(device), torch.from_numpy(part).to(device), n)
+        if len(index) != n:
+            raise RuntimeError(f"gathered {len(index)} of {n} train representations")
+        z = np.empty((n, part.shape[1]), dtype=np.float32)
+        z[index.cpu().numpy()] = rows.cpu().numpy()
     pl_module._train_reps_cache = (trainer.global_step, z)
     return z

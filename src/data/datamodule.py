@@ -12,19 +12,22 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from src.data.batch import SeriesBatch, pad_series
+from src.data.sampling_order import EpochBatches, step_generator
 from src.data.series import DataError, SeriesSet, Splits
 from src.data.standardise import channel_stats, standardise
 
 
-class _Indices(Dataset):
+class _Identity(Dataset):
+    """Hands the batch sampler's items straight to the collate function."""
+
     def __init__(self, n: int):
         self.n = n
 
     def __len__(self) -> int:
         return self.n
 
-    def __getitem__(self, i: int) -> int:
-        return i
+    def __getitem__(self, item):
+        return item
 
 
 def collate(series_set: SeriesSet, index: list[int]) -> SeriesBatch:
@@ -40,8 +43,9 @@ class SeriesDataModule(L.LightningDataModule):
     shuffled training batches turned into views by `view_sampler(batch, generator, pool)`
     (if given; pool is the standardised train set, for samplers that draw from it).
 
-    Sampling draws from its own torch.Generator seeded with `seed`; its state (and the
-    shuffling generator's) is saved in checkpoints.
+    Shuffling and view sampling are functions of (seed, epoch, batch) (see
+    src.data.sampling_order), so a resumed run replays an uninterrupted one exactly; under
+    DDP each rank draws its own batches of `batch_size`.
     """
 
     def __init__(self, loader: Callable[[], Splits], batch_size: int, eval_batch_size: int,
@@ -54,8 +58,8 @@ class SeriesDataModule(L.LightningDataModule):
         self.do_standardise = standardise
         self.view_sampler = view_sampler
         self.seed = seed
-        self.sample_generator = torch.Generator().manual_seed(seed)
-        self.shuffle_generator = torch.Generator().manual_seed(seed + 1)
+        self.batches: EpochBatches | None = None
+        self._resume_step: int | None = None
         self.splits: Splits | None = None
         self.mean: np.ndarray | None = None
         self.std: np.ndarray | None = None
@@ -97,26 +101,39 @@ class SeriesDataModule(L.LightningDataModule):
     def n_channels(self) -> int:
         return self.train_set.n_channels
 
-    def _train_collate(self, index: list[int]) -> Any:
-        batch = collate(self.train_set, index)
+    def _train_collate(self, items: list[tuple[int, int, int]]) -> Any:
+        epoch, k = items[0][0], items[0][1]
+        batch = collate(self.train_set, [i for _, _, i in items])
         if self.view_sampler is None:
             return batch
-        return self.view_sampler(batch, self.sample_generator, self.train_set)
+        rank = self.batches.rank if self.batches is not None else 0
+        generator = step_generator(self.seed, 1, epoch, k, rank)
+        return self.view_sampler(batch, generator, self.train_set)
 
     def train_dataloader(self) -> DataLoader:
         n = len(self.train_set)
-        # Drop a ragged last batch: a batch of one series has no batch negatives.
-        return DataLoader(_Indices(n), batch_size=self.batch_size, shuffle=True,
-                          drop_last=n > self.batch_size, generator=self.shuffle_generator,
+        trainer = getattr(self, "trainer", None)
+        rank = trainer.global_rank if trainer is not None else 0
+        world = trainer.world_size if trainer is not None else 1
+        self.batches = EpochBatches(n, self.batch_size, drop_last=n > self.batch_size * world,
+                                    seed=self.seed, rank=rank, world_size=world)
+        if self._resume_step is not None:
+            self.batches.resume_at(self._resume_step)
+        return DataLoader(_Identity(n), batch_sampler=self.batches,
                           collate_fn=self._train_collate)
 
     def state_dict(self) -> dict[str, Any]:
-        """Generator states (exact resume) and the standardisation statistics (C,)."""
-        return {"sample_generator": self.sample_generator.get_state(),
-                "shuffle_generator": self.shuffle_generator.get_state(),
+        """The position in the batch order (global step) and the standardisation stats (C,)."""
+        trainer = getattr(self, "trainer", None)
+        return {"global_step": trainer.global_step if trainer is not None else 0,
+                "seed": self.seed,
                 "mean": None if self.mean is None else torch.from_numpy(self.mean),
                 "std": None if self.std is None else torch.from_numpy(self.std)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.sample_generator.set_state(state["sample_generator"])
-        self.shuffle_generator.set_state(state["shuffle_generator"])
+        if state.get("seed", self.seed) != self.seed:
+            raise ValueError(f"checkpoint was trained with seed {state['seed']}, "
+                             f"this run has seed {self.seed}")
+        self._resume_step = int(state["global_step"])
+        if self.batches is not None:
+            self.batches.resume_at(self._resume_step)

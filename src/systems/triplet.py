@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import lightning as L
 import torch
 from torch import Tensor, nn
 
+from src.callbacks.train_reps import gather_rows
+from src.data.sampling_order import step_generator
 from src.models.bank import NNBank
 from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
@@ -44,7 +45,7 @@ class TripletSystem(L.LightningModule):
         self.bank_mode = bank_mode
         self.length_buckets = length_buckets
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size)
-        self.nn_generator = torch.Generator().manual_seed(seed + 2)
+        self.seed = seed
 
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
         """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
@@ -59,7 +60,8 @@ class TripletSystem(L.LightningModule):
         Returns the new positives (B, L) and a (B,) bool mask of the replaced rows.
         """
         b = z_pos.shape[0]
-        draws = torch.rand(b if self.nn_per_sample else 1, generator=self.nn_generator)
+        generator = step_generator(self.seed, 2, self.global_step, self.global_rank)
+        draws = torch.rand(b if self.nn_per_sample else 1, generator=generator)
         pick = (draws < self.nn_p).expand(b).to(z_pos.device)
         if not pick.any():
             return z_pos, pick
@@ -75,7 +77,7 @@ class TripletSystem(L.LightningModule):
         index = views.batch.index
         replaced = torch.zeros(len(index), dtype=torch.bool)
         if self.nn_enabled and self.bank_mode == "online":
-            self.bank.update(index, z_pos)
+            self.bank.update(*gather_rows(self, index, z_pos.detach(), self.bank.values.shape[0]))
         if self.nn_active():
             z_pos, replaced = self.nearest_positive(z_pos, index)
         return self.loss(z_anc, z_pos, z_neg), replaced
@@ -93,10 +95,3 @@ class TripletSystem(L.LightningModule):
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
         return self.optimizer_factory(self.parameters())
-
-    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        checkpoint["nn_generator"] = self.nn_generator.get_state()
-
-    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        if "nn_generator" in checkpoint:
-            self.nn_generator.set_state(checkpoint["nn_generator"])
