@@ -1,0 +1,383 @@
+"""Tables of a multirun folder: `python -m src.report <folder> [--paper] [--metrics a,b/]`.
+
+Writes into the folder: report.md and report.csv (one row per configuration, its seeds
+grouped: mean ± sample std (ddof 1) over the seeds with n, the best mean per column and
+dataset marked, a training-time column) and one bar plot per metric, report_<metric>.png.
+A configuration is a run's overrides (.hydra/overrides.yaml) without `seed`. The columns are
+the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric found;
+--metrics picks others (an entry ending in "/" takes every metric with that prefix).
+--paper adds the paper's published numbers (src/paper_numbers.py) for the paper's datasets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from src import paper_numbers
+from src.sweep import finished
+
+TIME = "train_time_s"
+LOWER_IS_BETTER = ("dbi", "fpr95", TIME)
+
+
+def lower_is_better(metric: str) -> bool:
+    """DBI, FPR at 95 % TPR and times: lower is better; every other metric: higher."""
+    return metric.split("/")[-1] in LOWER_IS_BETTER
+
+
+@dataclass
+class Run:
+    """One run folder: its metrics.json (empty if absent), overrides and group choices."""
+
+    path: Path
+    metrics: dict[str, Any]
+    overrides: list[str]
+    choices: dict[str, str]
+    job_num: int | None
+    report_metrics: list[str]
+    finished: bool
+
+
+@dataclass
+class Row:
+    """One configuration: its runs (seeds) and per-metric values."""
+
+    key: tuple[str, ...]
+    runs: list[Run] = field(default_factory=list)
+    label: str = ""
+
+    @property
+    def dataset(self) -> str:
+        names = [r.metrics.get("dataset") or r.choices.get("dataset") for r in self.runs]
+        names = [n for n in names if n]
+        return max(set(names), key=names.count) if names else ""
+
+    @property
+    def paper_row(self) -> str:
+        """The row's key in src.paper_numbers: the ablation or classification choice, else
+        the model name."""
+        for group in ("ablation", "classification"):
+            for run in self.runs:
+                if run.choices.get(group):
+                    return f"{group}/{run.choices[group]}"
+        models = [r.metrics.get("model") or r.choices.get("model") for r in self.runs]
+        return next((m for m in models if m), "")
+
+    def values(self, metric: str) -> list[float]:
+        out = []
+        for run in self.runs:
+            v = run.metrics.get(metric)
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                out.append(float(v))
+        return out
+
+    def stats(self, metric: str) -> tuple[float, float, int]:
+        """(mean, sample std (ddof 1; nan for n < 2), n) over the seeds that have `metric`."""
+        v = self.values(metric)
+        if not v:
+            return math.nan, math.nan, 0
+        return float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else math.nan, len(v)
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text()) if path.exists() else None
+    except (OSError, yaml.YAMLError):
+        return None
+
+
+def _read_run(path: Path) -> Run:
+    metrics: dict[str, Any] = {}
+    if (path / "metrics.json").exists():
+        try:
+            metrics = json.loads((path / "metrics.json").read_text())
+        except (OSError, ValueError):
+            metrics = {}
+    overrides = _read_yaml(path / ".hydra" / "overrides.yaml") or []
+    hydra = (_read_yaml(path / ".hydra" / "hydra.yaml") or {}).get("hydra", {})
+    choices = {k: str(v) for k, v in (hydra.get("runtime", {}).get("choices") or {}).items()
+               if v is not None and not k.startswith("hydra/")}
+    for o in overrides:  # a folder without hydra.yaml: the choices from the overrides
+        k, _, v = o.lstrip("+~").partition("=")
+        if k in ("ablation", "classification", "model", "dataset", "experiment"):
+            choices.setdefault(k, v)
+    job = hydra.get("job", {}).get("num")
+    config = _read_yaml(path / ".hydra" / "config.yaml") or {}
+    report_metrics = list((config.get("report") or {}).get("metrics") or [])
+    done = bool(metrics)
+    if done and (path / ".hydra" / "config.yaml").exists():
+        try:
+            done = finished(path)
+        except Exception:  # a config this version cannot read: metrics.json decides
+            pass
+    return Run(path, metrics, [str(o) for o in overrides], choices,
+               int(job) if isinstance(job, int) else None, report_metrics, done)
+
+
+def collect(folder: str | Path) -> list[Run]:
+    """Every run folder under `folder` (a folder with metrics.json or .hydra/), outside
+    hidden folders such as .submitit."""
+    folder = Path(folder)
+    found = {p.parent for p in folder.rglob("metrics.json")}
+    found |= {p.parent for p in folder.rglob(".hydra") if p.is_dir()}
+    runs = []
+    for path in sorted(found):
+        rel = path.relative_to(folder).parts
+        if any(part.startswith(".") for part in rel):
+            continue
+        runs.append(_read_run(path))
+    return runs
+
+
+def _seedless(run: Run, folder: Path) -> tuple[str, ...]:
+    if run.overrides:
+        return tuple(o for o in run.overrides if o.lstrip("+~").partition("=")[0] != "seed")
+    rel = run.path.relative_to(folder)
+    parent = rel.parent if re.fullmatch(r"seed-?\d+", rel.name) else rel
+    return (str(parent),)
+
+
+def group(runs: list[Run], folder: str | Path) -> list[Row]:
+    """One Row per configuration, in the sweep's job order; labels name what differs."""
+    rows: dict[tuple[str, ...], Row] = {}
+    for run in runs:
+        key = _seedless(run, Path(folder))
+        rows.setdefault(key, Row(key)).runs.append(run)
+
+    def order(row: Row) -> tuple:
+        nums = [r.job_num for r in row.runs if r.job_num is not None]
+        return (min(nums) if nums else math.inf, str(row.runs[0].path))
+
+    out = sorted(rows.values(), key=order)
+    common = set.intersection(*(set(r.key) for r in out)) if len(out) > 1 else set()
+    for row in out:
+        rest = [k for k in row.key if k not in common]
+        row.label = ", ".join(rest) if rest else (", ".join(row.key) or ".")
+    return out
+
+
+def select_metrics(runs: list[Run], wanted: list[str] | None) -> list[str]:
+    """The metric columns: `wanted` (prefixes ending in "/" expanded), else the runs'
+    report.metrics, else every numeric metric key with a "/"; train_time_s always last."""
+    found = sorted({k for r in runs for k, v in r.metrics.items()
+                    if "/" in k and isinstance(v, (int, float)) and not isinstance(v, bool)})
+    if not wanted:
+        wanted = list(dict.fromkeys(m for r in runs for m in r.report_metrics)) or found
+    out: list[str] = []
+    for w in wanted:
+        out += [k for k in found if k.startswith(w)] if w.endswith("/") else [w]
+    out = [m for m in dict.fromkeys(out) if m != TIME]
+    return out + [TIME]
+
+
+def best_rows(rows: list[Row], metric: str) -> set[int]:
+    """Indices of the rows with the best mean of `metric` within their dataset (ties: all)."""
+    best: set[int] = set()
+    sign = -1.0 if lower_is_better(metric) else 1.0
+    for dataset in {r.dataset for r in rows}:
+        scored = [(sign * r.stats(metric)[0], i) for i, r in enumerate(rows)
+                  if r.dataset == dataset and r.stats(metric)[2] > 0]
+        if scored:
+            top = max(s for s, _ in scored)
+            best |= {i for s, i in scored if math.isclose(s, top, rel_tol=1e-12, abs_tol=1e-12)}
+    return best
+
+
+def _fmt(mean: float, std: float | None, n: int | None = None, time: bool = False) -> str:
+    if n == 0 or mean is None or math.isnan(mean):
+        return "—"
+    digits = 1 if time else 3
+    text = f"{mean:.{digits}f}"
+    if std is not None:
+        text += " ± —" if math.isnan(std) else f" ± {std:.{digits}f}"
+    return text + (f" (n={n})" if n is not None else "")
+
+
+def _paper(row: Row, metric: str) -> tuple[float, float | None, str] | None:
+    hit = paper_numbers.lookup(row.dataset, row.paper_row, metric)
+    if hit is None:
+        return None
+    (mean, std), table = hit
+    return mean, std, table
+
+
+def _fmt_paper(hit, metric: str) -> str:
+    if hit is None:
+        return "—"
+    mean, std, table = hit
+    if metric == TIME:
+        return f"{mean / 3600:.2f} h ({table})"
+    return f"{_fmt(mean, std)} ({table})"
+
+
+def column_name(metric: str) -> str:
+    arrow = "↓" if lower_is_better(metric) else "↑"
+    return ("train time (s)" if metric == TIME else metric) + f" {arrow}"
+
+
+def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
+                   runs: list[Run], paper: bool) -> None:
+    best = {m: best_rows(rows, m) for m in metrics}
+    head = ["configuration", "dataset", "runs"]
+    for m in metrics:
+        head.append(column_name(m))
+        if paper:
+            head.append("paper")
+    lines = [f"# Report: {folder}", ""]
+    n_open = sum(not r.finished for r in runs)
+    lines.append(f"{len(runs)} runs in {len(rows)} configurations; {n_open} not finished. "
+                 "Cells: mean ± sample std (ddof 1) over seeds (n = seeds with the metric); "
+                 "**bold**: best mean of the column for that dataset (↑ higher is better, "
+                 "↓ lower). Train time: the fit's wall time without clusterability scoring.")
+    if paper:
+        lines.append("Paper: the published number (src/paper_numbers.py; accuracies as "
+                     "fractions, times in hours on the paper's GTX 1080 Ti; Table 8 gives "
+                     "no std). The paper's method tables use the fixed-length files.")
+    lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, row in enumerate(rows):
+        cells = [row.label.replace("|", "\\|"), row.dataset, str(len(row.runs))]
+        for m in metrics:
+            mean, std, n = row.stats(m)
+            text = _fmt(mean, std, n, time=m == TIME)
+            cells.append(f"**{text}**" if i in best[m] else text)
+            if paper:
+                cells.append(_fmt_paper(_paper(row, m), m))
+        lines.append("| " + " | ".join(cells) + " |")
+    if paper:
+        lines += _published_only(rows, metrics)
+    unfinished = [r for r in runs if not r.finished]
+    if unfinished:
+        lines += ["", "Not finished (rerun the sweep into this folder to complete them):", ""]
+        lines += [f"- {r.path.relative_to(folder)}" for r in unfinished]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _published_only(rows: list[Row], metrics: list[str]) -> list[str]:
+    """Published rows of the shown datasets and metrics that no row here stands for."""
+    ours = {(r.dataset, paper_numbers.ALIASES.get(r.paper_row, r.paper_row)) for r in rows}
+    ours |= {(r.dataset, r.paper_row) for r in rows}
+    extra: dict[tuple[str, str], list[str]] = {}
+    for dataset in dict.fromkeys(r.dataset for r in rows):
+        for m in metrics:
+            for prow, ((mean, std), table) in paper_numbers.published_rows(dataset, m).items():
+                if (dataset, prow) in ours or prow.startswith("ablation/") or m == TIME:
+                    continue
+                extra.setdefault((dataset, prow), []).append(
+                    f"{m} {_fmt(mean, std)} ({table})")
+    if not extra:
+        return []
+    lines = ["", "Published rows without a configuration here:", ""]
+    for (dataset, prow), cells in extra.items():
+        lines.append(f"- {dataset}, {paper_numbers.label(prow)}: " + "; ".join(cells))
+    return lines
+
+
+def write_csv(path: Path, rows: list[Row], metrics: list[str], paper: bool) -> None:
+    best = {m: best_rows(rows, m) for m in metrics}
+    head = ["configuration", "dataset", "paper_row", "runs"]
+    for m in metrics:
+        head += [f"{m} mean", f"{m} std", f"{m} n"]
+        if paper:
+            head += [f"{m} paper mean", f"{m} paper std", f"{m} paper table"]
+    head.append("best")
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(head)
+        for i, row in enumerate(rows):
+            out: list[Any] = [row.label, row.dataset, row.paper_row, len(row.runs)]
+            for m in metrics:
+                mean, std, n = row.stats(m)
+                out += ["" if n == 0 else mean, "" if math.isnan(std) else std, n]
+                if paper:
+                    hit = _paper(row, m)
+                    out += ["", "", ""] if hit is None else [hit[0], "" if hit[1] is None
+                                                             else hit[1], hit[2]]
+            out.append(";".join(m for m in metrics if i in best[m]))
+            w.writerow(out)
+
+
+def plot_file(metric: str) -> str:
+    return "report_" + re.sub(r"[^A-Za-z0-9]+", "_", metric).strip("_") + ".png"
+
+
+def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool) -> list[Path]:
+    """One horizontal bar chart per metric: mean ± std per configuration (paper: a marker)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    several = len({r.dataset for r in rows}) > 1
+    names = [f"{r.dataset}: {r.label}" if several else r.label for r in rows]
+    written = []
+    for m in metrics:
+        stats = [r.stats(m) for r in rows]
+        if not any(n for _, _, n in stats):
+            continue
+        fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.4))
+        y = np.arange(len(rows))
+        means = [0.0 if n == 0 else mu for mu, _, n in stats]
+        errs = [0.0 if n < 2 else sd for _, sd, n in stats]
+        ax.barh(y, means, xerr=errs, color="tab:blue", alpha=0.8, capsize=3, label="here")
+        if paper:
+            hits = [(i, _paper(r, m)) for i, r in enumerate(rows)]
+            hits = [(i, h[0]) for i, h in hits if h is not None]
+            if hits:
+                ax.scatter([v for _, v in hits], [i for i, _ in hits], marker="D",
+                           color="tab:red", zorder=3, label="paper")
+        ax.set_yticks(y, names, fontsize=8)
+        ax.invert_yaxis()
+        ax.set_xlabel(column_name(m))
+        ax.legend(fontsize=8, loc="lower right")
+        fig.tight_layout()
+        out = folder / plot_file(m)
+        fig.savefig(out, dpi=120)
+        plt.close(fig)
+        written.append(out)
+    return written
+
+
+def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None
+           ) -> list[Row]:
+    """Write report.md, report.csv and the plots into `folder`; return the rows."""
+    folder = Path(folder)
+    runs = collect(folder)
+    if not runs:
+        raise SystemExit(f"error: no run folders (metrics.json or .hydra/) under {folder}")
+    rows = group(runs, folder)
+    columns = select_metrics(runs, metrics)
+    write_markdown(folder / "report.md", folder, rows, columns, runs, paper)
+    write_csv(folder / "report.csv", rows, columns, paper)
+    write_plots(folder, rows, columns, paper)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m src.report", description=__doc__.split("\n")[0])
+    parser.add_argument("folder", type=Path, help="a multirun folder (outputs/multirun/<time>)")
+    parser.add_argument("--paper", action="store_true",
+                        help="put the paper's published numbers beside ours")
+    parser.add_argument("--metrics", default=None,
+                        help="comma-separated metric keys or prefixes ending in '/', "
+                             "e.g. cluster/,anomaly/auroc")
+    args = parser.parse_args(argv)
+    if not args.folder.is_dir():
+        raise SystemExit(f"error: {args.folder} is not a folder")
+    wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
+    rows = report(args.folder, paper=args.paper, metrics=wanted)
+    print(f"{len(rows)} configurations: {args.folder / 'report.md'}, "
+          f"{args.folder / 'report.csv'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,305 @@
+"""Sweeps: which runs are finished, skipping them when a sweep is rerun, the job list of a
+multirun, and the fixed-length transform of the length ablation.
+
+Resume: rerun the same multirun into the same folder (`hydra.sweep.dir=<folder>`); train.py's
+main() asks `skip_finished` before training, so every job whose metrics.json is complete
+returns at once, and `SweepCallback` (hydra.callbacks in each experiment) says how many.
+
+Dry run: `python -m src.sweep experiment=ablation dataset=wmr [hydra.sweep.dir=<folder>]`
+lists the jobs of that multirun, their folders, and which are finished.
+
+train.py hooks (the import also silences Hydra's schema warning for hydra/launcher=joblib):
+    from src.sweep import skip_finished, with_length
+    # main(), after run_dir = ...:
+    if skip_finished(cfg, run_dir):
+        return
+    # build_datamodule(): dataset.length (fixed-length ablation)
+    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from src.data.series import SeriesSet, Splits
+
+# conf/hydra/launcher/joblib.yaml shares its name with the plugin's schema on purpose (Hydra
+# then validates its keys); Hydra warns about that on every use.
+warnings.filterwarnings("ignore", message=r"(?s).*is validated against ConfigStore schema")
+
+# Written by train.py for every run (trained or featurizer), before any evaluation.
+BASE_KEYS = ("dataset", "model", "seed", "steps", "train_time_s")
+CLUSTER_KEYS = tuple(f"{split}/{m}" for split in ("cluster", "cluster_test")
+                     for m in ("nmi", "silhouette", "dbi"))
+ANOMALY_KEYS = ("anomaly/f1", "anomaly/auroc", "anomaly/fpr95")
+
+
+class SweepError(ValueError):
+    """A sweep that cannot give the table it is for (e.g. anomaly detection without a nominal
+    class); raised before any job starts."""
+
+
+def _is_featurizer(cfg: DictConfig) -> bool:
+    return cfg.model.get("featurizer") is not None
+
+
+def _is_predictor(cfg: DictConfig) -> bool:
+    """A featurizer that only predicts labels (DTW-1NN): scored on classification only."""
+    if not _is_featurizer(cfg):
+        return False
+    from hydra.utils import get_class
+
+    cls = get_class(cfg.model.featurizer._target_)
+    return hasattr(cls, "predict") and not hasattr(cls, "transform")
+
+
+def required_keys(cfg: DictConfig) -> set[str]:
+    """The metrics.json keys of a complete run of `cfg`.
+
+    BASE_KEYS always; when the run is scored (eval.after_train, or a featurizer model, which
+    train.py always scores) the keys of every task the dataset's eval config enables:
+    cluster/* and cluster_test/* (not for a label predictor), anomaly/* when
+    eval.nominal_class is set (not for a predictor), classify/acc when eval.classify,
+    classify/cv10_acc when eval.cv10 too. A key holding null (a metric that was undefined,
+    e.g. Silhouette of a single cluster) counts as present.
+    """
+    keys = set(BASE_KEYS)
+    if not (cfg.eval.after_train or _is_featurizer(cfg)):
+        return keys
+    ev = cfg.dataset.eval
+    if not _is_predictor(cfg):
+        keys.update(CLUSTER_KEYS)
+        if ev.get("nominal_class") is not None:
+            keys.update(ANOMALY_KEYS)
+    if ev.get("classify"):
+        keys.add("classify/acc")
+        if ev.get("cv10"):
+            keys.add("classify/cv10_acc")
+    return keys
+
+
+def load_run_config(run_dir: str | Path) -> DictConfig | None:
+    """The config a run folder was made with (.hydra/config.yaml), or None."""
+    path = Path(run_dir) / ".hydra" / "config.yaml"
+    return OmegaConf.load(path) if path.exists() else None
+
+
+def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
+    """Why the run in run_dir is not finished: the missing metrics.json keys, or a one-item
+    list naming the problem; [] for a finished run. cfg defaults to the run's saved config."""
+    run_dir = Path(run_dir)
+    path = run_dir / "metrics.json"
+    if not path.exists():
+        return ["no metrics.json"]
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return ["metrics.json is not valid JSON"]
+    cfg = cfg if cfg is not None else load_run_config(run_dir)
+    if cfg is None:
+        return ["no .hydra/config.yaml"]
+    absent = sorted(required_keys(cfg) - set(metrics))
+    if absent:
+        return absent
+    max_steps = int(cfg.trainer.get("max_steps", -1) or -1)
+    if not _is_featurizer(cfg) and max_steps > 0 and int(metrics["steps"] or 0) < max_steps:
+        return [f"steps {metrics['steps']} < trainer.max_steps {max_steps}"]
+    return []
+
+
+def finished(run_dir: str | Path, cfg: DictConfig | None = None) -> bool:
+    """Whether run_dir holds a complete metrics.json: every key of required_keys(cfg), and for
+    a trained model steps >= trainer.max_steps (when max_steps > 0). cfg defaults to the
+    run's saved .hydra/config.yaml."""
+    return not missing(run_dir, cfg)
+
+
+def skip_finished(cfg: DictConfig, run_dir: str | Path) -> bool:
+    """For train.py's main(): True (after printing why) when this is a multirun job whose run
+    folder is already finished, so the job can return without training. Single runs (their
+    folder is new) and `resume=true` runs are never skipped."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return False
+    if cfg.get("resume") or not finished(run_dir, cfg):
+        return False
+    print(f"skipped (finished): {run_dir}", flush=True)
+    return True
+
+
+@dataclass
+class Job:
+    """One job of a multirun: its overrides, its run folder, its composed config."""
+
+    overrides: list[str]
+    run_dir: Path
+    cfg: DictConfig
+
+    @property
+    def finished(self) -> bool:
+        return finished(self.run_dir, self.cfg)
+
+
+def sweep_jobs(config: DictConfig, config_loader) -> list[Job]:
+    """The jobs Hydra's basic sweeper launches for the multirun master `config` (the
+    experiment's hydra.sweeper.params, then the command line, a later key replacing an
+    earlier one), each composed as the launcher composes it."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    params = config.hydra.sweeper.get("params") or {}
+    arguments = [f"{k}={v}" for k, v in params.items()]
+    arguments += list(config.hydra.overrides.task)
+    parser = OverridesParser.create(config_loader=config_loader)
+    batches = BasicSweeper.split_arguments(parser.parse_overrides(arguments), None)
+    sweep_dir = Path(str(config.hydra.sweep.dir))
+    jobs = []
+    for overrides in batches[0]:
+        job_cfg = config_loader.load_sweep_config(config, list(overrides))
+        run_dir = sweep_dir / str(job_cfg.hydra.sweep.subdir)
+        jobs.append(Job(list(overrides), run_dir, job_cfg))
+    return jobs
+
+
+def check_requirements(jobs: list[Job], require: list[str]) -> None:
+    """Raise SweepError naming the first job where a config key of `require` is null/false."""
+    for job in jobs:
+        for key in require:
+            if not OmegaConf.select(job.cfg, key, default=None):
+                raise SweepError(
+                    f"this sweep needs {key} to be set, and it is "
+                    f"{OmegaConf.select(job.cfg, key, default=None)!r} for the job "
+                    f"{' '.join(job.overrides)}; add {key}=<value> to the command")
+
+
+class SweepCallback(Callback):
+    """Checks a multirun before it starts and reports how many of its jobs are skipped.
+
+    on_multirun_start: composes every job (as the basic sweeper will), raises SweepError if a
+    key of `require` is unset in one (e.g. dataset.eval.nominal_class for paper_anomaly), and
+    prints how many jobs are already finished in the sweep folder (skipped by train.py).
+    on_multirun_end: prints how many jobs were skipped, finished now, and are still unfinished.
+    """
+
+    def __init__(self, require: list[str] | None = None):
+        self.require = list(require or [])
+        self.jobs: list[Job] = []
+        self.done_before: set[Path] = set()
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        from hydra.core.global_hydra import GlobalHydra
+
+        if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
+            return  # another sweeper chooses its jobs itself
+        self.jobs = sweep_jobs(config, GlobalHydra.instance().config_loader())
+        check_requirements(self.jobs, self.require)
+        self.done_before = {j.run_dir for j in self.jobs if j.finished}
+        print(f"sweep: {len(self.jobs)} jobs in {config.hydra.sweep.dir}; "
+              f"{len(self.done_before)} already finished, skipped", flush=True)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        if not self.jobs:
+            return
+        open_jobs = [j for j in self.jobs if not j.finished]
+        new = len(self.jobs) - len(open_jobs) - len(self.done_before)
+        print(f"sweep: {len(self.jobs)} jobs: {len(self.done_before)} skipped (finished "
+              f"before), {new} finished now, {len(open_jobs)} not finished", flush=True)
+        for j in open_jobs:
+            print(f"  not finished ({', '.join(missing(j.run_dir, j.cfg))}): {j.run_dir}")
+
+
+LENGTH_MODES = ("native", "pad", "resample")
+
+
+def fixed_length(splits: Splits, mode: str | None) -> Splits:
+    """The splits with every series brought to one length T, the longest series of train and
+    test, for the fixed-length ablation (conf/ablation/fixed_length.yaml).
+
+    mode "native" (or None): unchanged. "pad": right-pad with each channel's train mean (zero
+    after standardisation, the paper's zero-padding); the padded steps count as data.
+    "resample": linear interpolation to T steps (the paper's Manipulation).
+    """
+    if mode in (None, "native"):
+        return splits
+    if mode not in LENGTH_MODES:
+        raise ValueError(f"dataset.length={mode!r}; choose one of {LENGTH_MODES}")
+    from src.data.standardise import channel_stats
+    from src.models.featurizers import resample
+
+    length = int(max(splits.train.lengths.max(), splits.test.lengths.max()))
+    fill = channel_stats(splits.train)[0]
+
+    def one(x: np.ndarray) -> np.ndarray:
+        if mode == "resample":
+            return resample(x, length)
+        pad = np.broadcast_to(fill, (length - x.shape[0], x.shape[1]))
+        return np.concatenate([x, pad.astype(x.dtype)], axis=0)
+
+    def convert(s: SeriesSet) -> SeriesSet:
+        return SeriesSet([one(x) for x in s.series], s.labels, s.class_names,
+                         f"{s.source} ({mode} to {length})", s.names)
+
+    return Splits(convert(splits.train), convert(splits.test), splits.skipped)
+
+
+def _load_fixed(loader: Callable[[], Splits], mode: str) -> Splits:
+    return fixed_length(loader(), mode)
+
+
+def with_length(loader: Callable[[], Splits], mode: str | None) -> Callable[[], Splits]:
+    """The dataset loader, its splits brought to one length by `mode` (dataset.length; see
+    fixed_length). For train.py's build_datamodule."""
+    if mode in (None, "native"):
+        return loader
+    if mode not in LENGTH_MODES:
+        raise ValueError(f"dataset.length={mode!r}; choose one of {LENGTH_MODES}")
+    return functools.partial(_load_fixed, loader, mode)
+
+
+def plan(overrides: list[str], config_dir: str | Path | None = None) -> list[Job]:
+    """The jobs of `python -m src.train -m <overrides>`, composed without running anything."""
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.types import RunMode
+
+    config_dir = Path(config_dir or Path(__file__).resolve().parents[1] / "conf")
+    with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
+        loader = GlobalHydra.instance().config_loader()
+        master = loader.load_configuration("config", overrides, run_mode=RunMode.MULTIRUN)
+        return sweep_jobs(master, loader)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """List the jobs of a multirun and whether each is finished; run nothing."""
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("-h", "--help"):
+        raise SystemExit("usage: python -m src.sweep <the overrides of a multirun> "
+                         "[hydra.sweep.dir=<folder>]  (lists its jobs; runs nothing)")
+    jobs = plan(argv)
+    for callback in (jobs[0].cfg.hydra.get("callbacks") or {}).values() if jobs else []:
+        if str(callback.get("_target_", "")).endswith("SweepCallback"):
+            try:
+                check_requirements(jobs, list(callback.get("require") or []))
+            except SweepError as e:
+                raise SystemExit(f"error: {e}") from None
+    for j in jobs:
+        print(f"{'finished' if j.finished else 'to run  '}  {j.run_dir}")
+    done = sum(j.finished for j in jobs)
+    print(f"{len(jobs)} jobs, {done} finished, {len(jobs) - done} to run")
+
+
+if __name__ == "__main__":
+    main()
