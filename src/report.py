@@ -228,7 +228,7 @@ def column_name(metric: str) -> str:
 def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
                    runs: list[Run], paper: bool) -> None:
     best = {m: best_rows(rows, m) for m in metrics}
-    head = ["configuration", "dataset", "runs"]
+    head = ["configuration", "dataset", "runs"] + (["paper row"] if paper else [])
     for m in metrics:
         head.append(column_name(m))
         if paper:
@@ -243,9 +243,16 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
         lines.append("Paper: the published number (src/paper_numbers.py; accuracies as "
                      "fractions, times in hours on the paper's GTX 1080 Ti; Table 8 gives "
                      "no std). The paper's method tables use the fixed-length files.")
+        unpublished = sorted({r.dataset for r in rows
+                              if paper_numbers.paper_dataset(r.dataset) is None})
+        if unpublished:
+            lines.append(f"The paper has no numbers for {', '.join(unpublished)}.")
     lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, row in enumerate(rows):
         cells = [row.label.replace("|", "\\|"), row.dataset, str(len(row.runs))]
+        if paper:
+            published = paper_numbers.paper_dataset(row.dataset) is not None
+            cells.append(paper_numbers.label(row.paper_row) if published else "—")
         for m in metrics:
             mean, std, n = row.stats(m)
             text = _fmt(mean, std, n, time=m == TIME)
@@ -328,7 +335,8 @@ def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool) 
         y = np.arange(len(rows))
         means = [0.0 if n == 0 else mu for mu, _, n in stats]
         errs = [0.0 if n < 2 else sd for _, sd, n in stats]
-        ax.barh(y, means, xerr=errs, color="tab:blue", alpha=0.8, capsize=3, label="here")
+        ax.barh(y, means, xerr=errs, color="tab:blue", alpha=0.8, capsize=3,
+                label="mean ± std over seeds")
         if paper:
             hits = [(i, _paper(r, m)) for i, r in enumerate(rows)]
             hits = [(i, h[0]) for i, h in hits if h is not None]
@@ -338,6 +346,7 @@ def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool) 
         ax.set_yticks(y, names, fontsize=8)
         ax.invert_yaxis()
         ax.set_xlabel(column_name(m))
+        ax.set_title(f"{m} — {folder.name}", fontsize=9)
         ax.legend(fontsize=8, loc="lower right")
         fig.tight_layout()
         out = folder / plot_file(m)

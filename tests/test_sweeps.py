@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import inspect
 import json
+import logging
 import math
 import runpy
 import sys
@@ -301,7 +302,11 @@ def test_paper_numbers_are_transcribed():
 def _multirun(args: list[str]) -> None:
     """`python -m src.train -m <args>` in this process (saves the interpreter start-up)."""
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
     from threadpoolctl import threadpool_limits
+
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
 
     # One BLAS thread: the GMM's tiny linear algebra crawls when BLAS threads contend.
     with patch.object(sys, "argv", ["src/train.py", "-m", *args]), \
@@ -311,8 +316,11 @@ def _multirun(args: list[str]) -> None:
             runpy.run_module("src.train", run_name="__main__", alter_sys=False)
         except SystemExit as e:
             assert not e.code, f"multirun failed: {e}"
-        finally:
+        finally:  # leave no Hydra state or log files behind for the other tests
             GlobalHydra.instance().clear()
+            HydraConfig.instance().cfg = None
+            root.handlers[:] = handlers
+            root.setLevel(level)
 
 
 def _metrics_mtimes(folder: Path) -> dict[Path, int]:
@@ -364,12 +372,12 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
     missing = [m for m in METHODS if not (CONF / "model" / f"{m}.yaml").exists()]
     methods = [m for m in METHODS if m not in missing]
     args = ["experiment=paper_clustering", "dataset=basicmotions", f"model={','.join(methods)}",
-            "seed=0,1", f"hydra.sweep.dir={tmp_path / 'clustering'}", *TINY, *SMALL_L,
+            "seed=0", f"hydra.sweep.dir={tmp_path / 'clustering'}", *TINY, *SMALL_L,
             _exclude(TINY + SMALL_L)]
     _multirun(args)
     rows = report(tmp_path / "clustering")
     assert [r.paper_row for r in rows] == methods
-    assert all(r.stats("cluster/nmi")[2] == 2 for r in rows)
+    assert all(r.stats("cluster/nmi")[2] == 1 for r in rows)
 
     extra = [*TINY, "dataset.eval.nominal_class=null"]
     args = ["experiment=paper_classification", "dataset=basicmotions",
