@@ -100,5 +100,5 @@ def test_length_buckets_give_the_same_representations_and_gradients():
     many = encode_bucketed(enc, x, lens, 4)
     grad_many = torch.autograd.grad(many.square().sum(), list(enc.parameters()))
     torch.testing.assert_close(many, one, rtol=1e-4, atol=1e-5)
-    for a, b in zip(grad_many, grad_one):
+    for a, b in zip(grad_many, grad_one, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)

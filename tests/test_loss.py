@@ -67,3 +67,17 @@ def test_a_few_optimiser_steps_lower_the_loss(small_encoder):
         loss().backward()
         opt.step()
     assert float(loss().detach()) < 0.7 * first
+
+
+def test_gathered_negatives_exclude_only_the_own_row():
+    g = torch.Generator().manual_seed(1)
+    a, p = torch.randn(3, 4, generator=g), torch.randn(3, 4, generator=g)
+    n = torch.randn(6, 4, generator=g)  # two ranks' negatives; this rank's are rows 3..5
+    own = torch.tensor([3, 4, 5])
+    total = 0.0
+    for i in range(3):
+        total -= _log_sigmoid(float(a[i] @ p[i]))
+        total -= sum(_log_sigmoid(-float(a[i] @ n[j])) for j in range(6) if j != 3 + i) / 5
+    assert abs(float(triplet_loss(a, p, n, own=own)) - total / 3) < 1e-5
+    # own defaults to the diagonal
+    torch.testing.assert_close(triplet_loss(a, p, n[:3]), triplet_loss(a, p, n[:3], own=torch.arange(3)))

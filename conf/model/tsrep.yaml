@@ -34,4 +34,5 @@ system:
   nn_warmup_epochs: ${model.bank.warmup_epochs}
   bank_mode: ${model.bank.mode}
   bank_chunk_size: ${model.bank.chunk_size}
+  gather_negatives: false  # DDP: true = batch negatives from every rank (with gradients)
   length_buckets: 4      # encode the views in <= 4 groups of similar length (exact, faster)

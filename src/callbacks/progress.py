@@ -14,6 +14,8 @@ class StepProgress(L.Callback):
         self.bar: tqdm | None = None
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
         total = trainer.max_steps if trainer.max_steps and trainer.max_steps > 0 else None
         self.bar = tqdm(total=total, initial=trainer.global_step, desc="train", unit="step",
                         dynamic_ncols=True, mininterval=1.0)

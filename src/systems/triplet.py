@@ -25,13 +25,15 @@ class TripletSystem(L.LightningModule):
     bank holds the train-set representations of the previous epoch end (refreshed by
     BankRefresh); "online": the reference's per-batch write of positive-crop representations.
     All views of a step go through the encoder together, in at most `length_buckets` groups
-    of similar length (exact; see src.models.buckets).
+    of similar length (exact; see src.models.buckets). Under DDP, batch negatives are the
+    rank's own by default; `gather_negatives` gathers them from every rank, with gradients.
     """
 
     def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor, Tensor], Tensor],
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
-                 bank_chunk_size: int, length_buckets: int, seed: int):
+                 bank_chunk_size: int, length_buckets: int, seed: int,
+                 gather_negatives: bool = False):
         super().__init__()
         if bank_mode not in ("epoch", "online"):
             raise ValueError(f"bank mode must be 'epoch' or 'online'; got {bank_mode!r}")
@@ -44,6 +46,7 @@ class TripletSystem(L.LightningModule):
         self.nn_warmup_epochs = nn_warmup_epochs
         self.bank_mode = bank_mode
         self.length_buckets = length_buckets
+        self.gather_negatives = gather_negatives
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size)
         self.seed = seed
 
@@ -80,6 +83,12 @@ class TripletSystem(L.LightningModule):
             self.bank.update(*gather_rows(self, index, z_pos.detach(), self.bank.values.shape[0]))
         if self.nn_active():
             z_pos, replaced = self.nearest_positive(z_pos, index)
+        if self.gather_negatives and z_neg.ndim == 2 and self.trainer.world_size > 1:
+            from torch.distributed.nn.functional import all_gather
+
+            own = torch.arange(len(z_anc), device=z_anc.device) + self.global_rank * len(z_neg)
+            z_neg = torch.cat(all_gather(z_neg))  # (world * B, L), differentiable
+            return self.loss(z_anc, z_pos, z_neg, own=own), replaced
         return self.loss(z_anc, z_pos, z_neg), replaced
 
     def training_step(self, views: TripletViews, batch_idx: int) -> Tensor:
@@ -87,8 +96,9 @@ class TripletSystem(L.LightningModule):
         index = views.batch.index
         if not torch.isfinite(loss):
             raise FloatingPointError(
-                f"non-finite training loss {float(loss)} at step {self.global_step} "
-                f"(epoch {self.current_epoch}); the last checkpoint is kept")
+                f"non-finite training loss {float(loss.detach())} at step "
+                f"{self.global_step + 1} (epoch {self.current_epoch}); try a lower "
+                f"model.optimizer.lr; the last checkpoint is kept")
         self.log("train/loss", loss, prog_bar=True, batch_size=len(index))
         self.log("train/nn_fraction", replaced.float().mean(), batch_size=len(index))
         return loss
