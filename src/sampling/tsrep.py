@@ -76,7 +76,7 @@ class TSRepSampler:
             anc_start = torch.where(anchor_first, 0, l_pos)
             pos_start = torch.where(anchor_first, l_anc, 0)
         else:
-            from src.sampling.tloss import inside_anchor  # here: tloss imports this module
+            from src.sampling.tloss import inside_anchor  # not at the top: tloss imports us
 
             l_pos = int(_randint(1, shortest, generator))
             anc_start, l_anc, pos_start = inside_anchor(lengths, l_pos, generator)
