@@ -22,6 +22,7 @@ from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
 from src.runs import RunError
+from src.sweep import skip_finished, with_length
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +37,8 @@ for _name in ("lightning.pytorch", "lightning.fabric", "lightning"):
 def build_datamodule(cfg: DictConfig) -> SeriesDataModule:
     """The dataset's DataModule with the model's view sampler; setup() already run."""
     sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
-    dm = SeriesDataModule(loader=instantiate(cfg.dataset.loader),
+    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
+    dm = SeriesDataModule(loader=loader,
                           batch_size=cfg.dataset.batch_size,
                           eval_batch_size=cfg.dataset.eval_batch_size,
                           standardise=cfg.dataset.standardise, seed=cfg.seed,
@@ -147,6 +149,8 @@ def summary_line(run_dir: Path, metrics: dict[str, Any]) -> str:
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    if skip_finished(cfg, run_dir):
+        return
     try:
         metrics = train(cfg, run_dir)
     except (DataError, RunError) as e:
