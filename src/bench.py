@@ -213,10 +213,24 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="fewer steps, smaller bank sizes")
     p.add_argument("--shapes", default=",".join(SHAPES))
+    p.add_argument("--profile", metavar="SHAPE", help="print a torch profile of one of our steps")
+    p.add_argument("--threads", type=int, help="torch threads (default: torch's)")
     p.add_argument("--one", help=argparse.SUPPRESS)  # internal: run one shape in this process
     p.add_argument("--gflops", type=float, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     steps, warmup = (3, 1) if args.quick else (7, 2)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.profile:
+        shape = make_shape(args.profile)
+        enc = paper_encoder(shape.series[0].shape[1])
+        opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
+        views = make_views(shape, 2)
+        ours_step(enc, opt, views[0])
+        with torch.autograd.profiler.profile() as prof:
+            ours_step(enc, opt, views[1])
+        print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
+        return
     if args.one:
         if args.one == "bank":
             sizes = [10**4, 10**5] if args.quick else [10**4, 10**5, 10**6]
