@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 from sklearn.metrics import davies_bouldin_score, normalized_mutual_info_score, silhouette_score
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 
 def clusterability(z: np.ndarray, labels: np.ndarray, n_clusters: int, seed: int
@@ -16,13 +17,15 @@ def clusterability(z: np.ndarray, labels: np.ndarray, n_clusters: int, seed: int
     Davies-Bouldin of z under the assignments.
 
     Returns {"nmi", "silhouette", "dbi"}; Silhouette and DBI are None (with a warning) when
-    the mixture puts every sample in one cluster, where both are undefined.
+    the mixture puts every sample in one cluster, where both are undefined. BLAS runs on one
+    thread: faster for these small fits, and the same numbers on every machine load.
     """
     if not np.isfinite(z).all():
         raise ValueError("representations contain non-finite values; cannot score clusters")
     gmm = GaussianMixture(n_components=n_clusters, covariance_type="full", max_iter=300,
                           n_init=10, tol=1e-3, random_state=seed)
-    assign = gmm.fit_predict(z.astype(np.float64))
+    with threadpool_limits(1):
+        assign = gmm.fit_predict(z.astype(np.float64))
     out: dict[str, float | None] = {
         "nmi": float(normalized_mutual_info_score(labels, assign, average_method="arithmetic"))
     }
