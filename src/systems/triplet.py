@@ -13,6 +13,7 @@ from src.data.sampling_order import step_generator
 from src.models.bank import NNBank
 from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
+from src.systems.checks import require_finite
 
 
 class TripletSystem(L.LightningModule):
@@ -94,11 +95,7 @@ class TripletSystem(L.LightningModule):
     def training_step(self, views: TripletViews, batch_idx: int) -> Tensor:
         loss, replaced = self.compute_loss(views)
         index = views.batch.index
-        if not torch.isfinite(loss):
-            raise FloatingPointError(
-                f"non-finite training loss {float(loss.detach())} at step "
-                f"{self.global_step + 1} (epoch {self.current_epoch}); try a lower "
-                f"model.optimizer.lr; the last checkpoint is kept")
+        require_finite(loss, self)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(index))
         self.log("train/nn_fraction", replaced.float().mean(), batch_size=len(index))
         return loss

@@ -11,6 +11,7 @@ import torch
 from torch import Tensor, nn
 
 from src.sampling.crops import CropPair
+from src.systems.checks import require_finite
 
 
 class TS2VecSystem(L.LightningModule):
@@ -46,9 +47,7 @@ class TS2VecSystem(L.LightningModule):
 
     def training_step(self, views: CropPair, batch_idx: int) -> Tensor:
         loss = self.compute_loss(views)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite training loss {float(loss)} at step "
-                                     f"{self.global_step}")
+        require_finite(loss, self)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
         return loss
 

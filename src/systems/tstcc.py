@@ -13,6 +13,7 @@ from torch import Tensor, nn
 
 from src.models.tstcc import TemporalContrast
 from src.sampling.crops import AugmentedPair
+from src.systems.checks import require_finite
 
 
 class TSTCCSystem(L.LightningModule):
@@ -57,9 +58,7 @@ class TSTCCSystem(L.LightningModule):
 
     def training_step(self, views: AugmentedPair, batch_idx: int) -> Tensor:
         loss = self.compute_loss(views)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite training loss {float(loss)} at step "
-                                     f"{self.global_step}")
+        require_finite(loss, self)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
         return loss
 

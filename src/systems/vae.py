@@ -10,6 +10,7 @@ from torch import Tensor, nn
 
 from src.data.batch import SeriesBatch
 from src.losses.vae import kl_divergence, reconstruction_error
+from src.systems.checks import require_finite
 
 
 class VAESystem(L.LightningModule):
@@ -45,9 +46,7 @@ class VAESystem(L.LightningModule):
     def training_step(self, batch: SeriesBatch, batch_idx: int) -> Tensor:
         x_hat, mean, log_var = self.reconstruct(batch, sample=True)
         loss = self.loss(batch.x, x_hat, batch.lengths, mean, log_var)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite training loss {float(loss)} at step "
-                                     f"{self.global_step}")
+        require_finite(loss, self)
         b = len(batch)
         self.log("train/loss", loss, prog_bar=True, batch_size=b)
         with torch.no_grad():
