@@ -7,4 +7,6 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [seed]
+      # seed groups runs of one configuration; paths and thread counts would only clutter
+      # (a "/" in a value would even nest folders)
+      exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path]
