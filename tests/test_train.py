@@ -101,3 +101,25 @@ def test_cli_run_writes_every_output(tmp_path, dataset):
     assert any(k.startswith("encoder.") for k in ckpt["state_dict"])
     assert ckpt["SeriesDataModule"]["global_step"] == 30
     assert ckpt["SeriesDataModule"]["mean"].shape == (6 if dataset == "basicmotions" else 12,)
+
+
+@pytest.mark.parametrize("precision", ["64-true", "bf16-mixed"])
+def test_precision_flags_train_with_finite_loss(precision):
+    cfg = compose_cfg(["paths.output_dir=unused", "model.bank.warmup_epochs=0"])
+    dm = build_datamodule(cfg)
+    system = build_system(cfg, dm)
+    losses = []
+
+    class Keep(L.Callback):
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            losses.append(float(outputs["loss"]))
+
+    from src.callbacks.bank import BankRefresh
+
+    L.Trainer(max_steps=6, precision=precision, logger=False, enable_progress_bar=False,
+              enable_checkpointing=False, enable_model_summary=False,
+              callbacks=[BankRefresh(), Keep()], num_sanity_val_steps=0,
+              limit_val_batches=0).fit(system, datamodule=dm)
+    assert len(losses) == 6 and all(math.isfinite(v) for v in losses)
+    expected = torch.float64 if precision == "64-true" else torch.float32
+    assert next(system.encoder.parameters()).dtype == expected

@@ -2,6 +2,7 @@ _target_: lightning.pytorch.Trainer
 accelerator: auto
 devices: 1
 max_steps: 2000
+precision: 32-true             # bf16-mixed: bf16 autocast; 64-true: float64 as the reference
 max_epochs: -1
 log_every_n_steps: 10
 enable_progress_bar: false     # src.callbacks.progress.StepProgress shows one bar over all steps

@@ -86,7 +86,8 @@ class CausalCNNEncoder(nn.Module):
             raise ValueError(
                 f"encoder expects input (B, T, {self.in_channels}); got {tuple(x.shape)}"
             )
-        return self.network(x.transpose(1, 2))
+        # The encoder's own dtype (float64 under trainer.precision=64-true); no copy otherwise.
+        return self.network(x.transpose(1, 2).to(self.linear.weight.dtype))
 
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
         return self.linear(masked_max_pool(self.features(x), lengths))
