@@ -16,8 +16,7 @@ from sklearn.svm import SVC
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from src.api import PARAMS, TSRep
-from tests.conftest import REPO, compose_cfg
-from tests.test_encode import RUN_ARGS, trained_run  # noqa: F401  (the session's tiny run)
+from tests.conftest import REPO, TINY_RUN_ARGS, compose_cfg
 
 SMALL = dict(channels=4, depth=1, reduced_size=4, out_dim=3, max_steps=2, batch_size=8,
              eval_batch_size=64, threads=1, progress=False)
@@ -34,12 +33,7 @@ EXPECTED_FAILED = {
 }
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # 2 shared cores: more threads only contend
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @parametrize_with_checks([TSRep(**SMALL)], expected_failed_checks=lambda est: EXPECTED_FAILED)
@@ -63,10 +57,10 @@ def test_pipeline_with_svc_classifies_basicmotions():
     assert clf[0].get_feature_names_out().tolist() == [f"tsrep{i}" for i in range(8)]
 
 
-def test_fit_equals_a_cli_training_run(trained_run):  # noqa: F811
+def test_fit_equals_a_cli_training_run(trained_run):
     # The same config through TSRep.fit and `python -m src.train`: the same encoder.
     X, _, X_test, _ = _basicmotions()
-    cli = dict(a.split("=", 1) for a in RUN_ARGS)
+    cli = dict(a.split("=", 1) for a in TINY_RUN_ARGS)
     est = TSRep(max_steps=int(cli["trainer.max_steps"]), channels=8, depth=3, reduced_size=8,
                 out_dim=4, batch_size=8, eval_batch_size=64, threads=1, progress=False)
     z = est.fit(X).transform(X_test)

@@ -17,33 +17,7 @@ from src.encode import encode_series, main
 from src.represent import encode_set
 from tests.conftest import REPO
 
-# A tiny TS-Rep run on BasicMotions (6 channels x 100 steps), made once per session by the
-# real CLI; test_api and test_export use it too.
-RUN_ARGS = ["dataset=basicmotions", "trainer.max_steps=6", "model.encoder.channels=8",
-            "model.encoder.depth=3", "model.encoder.reduced_size=8", "model.encoder.out_dim=4",
-            "dataset.batch_size=8", "eval.after_train=false", "callbacks.clusterability=null",
-            "threads=1"]
-_RUN: dict[str, Path] = {}
-
-
-@pytest.fixture(scope="session")
-def trained_run(tmp_path_factory) -> Path:
-    if "dir" not in _RUN:
-        run_dir = tmp_path_factory.mktemp("encode") / "run"
-        res = subprocess.run([sys.executable, "-m", "src.train", *RUN_ARGS,
-                              f"hydra.run.dir={run_dir}"], cwd=REPO, capture_output=True,
-                             text=True, timeout=600)
-        assert res.returncode == 0, res.stderr[-3000:]
-        _RUN["dir"] = run_dir
-    return _RUN["dir"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # 2 shared cores: more threads only contend
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

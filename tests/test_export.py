@@ -10,15 +10,8 @@ import torch
 from src.api import TSRep
 from src.export import export_onnx, export_torchscript, exportable, fold_weight_norm, main
 from src.models.encoder import CausalCNNEncoder
-from tests.test_encode import trained_run  # noqa: F401  (the session's tiny run)
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # 2 shared cores: more threads only contend
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +104,7 @@ def test_onnx_matches_on_fixed_and_varying_length(encoder, onnx_model):
             np.testing.assert_allclose(z, encoder(x, lengths).numpy(), atol=1e-5)
 
 
-def test_export_cli_of_a_run(trained_run, tmp_path):  # noqa: F811
+def test_export_cli_of_a_run(trained_run, tmp_path):
     out = tmp_path / "run.pt"
     main([f"run_dir={trained_run}", f"output={out}"])
     model = TSRep.from_run(trained_run)
