@@ -102,3 +102,23 @@ def test_length_buckets_give_the_same_representations_and_gradients():
     torch.testing.assert_close(many, one, rtol=1e-4, atol=1e-5)
     for a, b in zip(grad_many, grad_one, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
+
+
+def test_channels_last_layout_equals_conv1d_layout_values_and_gradients(small_encoder):
+    """features() runs (1, k) conv2d on channels-last (B, C, 1, T); the same modules on plain
+    (B, C, T) run conv1d (export's path). Same values and weight gradients, including the
+    1x1-collapsed layers (T = 5 < dilation 8)."""
+    torch.manual_seed(1)
+    for t in (40, 5):
+        x = torch.randn(3, t, 3)
+        fast = small_encoder.features(x)
+        plain = small_encoder.network(x.transpose(1, 2).contiguous())
+        assert fast.shape == plain.shape == (3, 12, t)
+        torch.testing.assert_close(fast, plain, rtol=1e-5, atol=1e-6)
+        grads = []
+        for out in (small_encoder.features(x), small_encoder.network(x.transpose(1, 2))):
+            small_encoder.zero_grad()
+            (out * torch.linspace(-1, 1, t)).sum().backward()
+            grads.append([p.grad.clone() for p in small_encoder.parameters() if p.grad is not None])
+        for a, b in zip(*grads, strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)

@@ -6,6 +6,12 @@ runs over valid steps only: a series' representation inside a padded batch equal
 representation alone. A convolution whose dilation reaches past the padded length T sees
 only padding through every tap but the newest, so it is computed exactly as a 1x1 convolution
 with the newest tap's weights.
+
+Layout: inside `features` the activations are (B, C, 1, T) tensors in channels-last memory
+(B, T, C), the input's own layout, and every convolution is a (1, k) conv2d on them. The
+values are those of conv1d on (B, C, T); on CPU oneDNN's channels-last kernels run the
+convolution forward + backward 1.3-1.7x faster than its conv1d ones (docs/performance.md).
+The modules also accept plain (B, C, T) tensors (conv1d), which export.py uses.
 """
 
 from __future__ import annotations
@@ -16,8 +22,16 @@ from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
 
+def conv_any(x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1) -> Tensor:
+    """conv1d of x (B, C_in, T) with weight (C_out, C_in, k), or the same as a (1, k) conv2d
+    when x is (B, C_in, 1, T) -> (B, C_out, [1,] T). No padding."""
+    if x.ndim == 4:
+        return F.conv2d(x, weight.unsqueeze(2), bias, dilation=(1, dilation))
+    return F.conv1d(x, weight, bias, dilation=dilation)
+
+
 class CausalConv1d(nn.Module):
-    """Weight-normalised causal Conv1d on (B, C_in, T) -> (B, C_out, T)."""
+    """Weight-normalised causal Conv1d on (B, C_in, [1,] T) -> (B, C_out, [1,] T)."""
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, dilation: int):
         super().__init__()
@@ -30,8 +44,15 @@ class CausalConv1d(nn.Module):
         weight = self.conv.weight  # (C_out, C_in, k), recomputed from the weight-norm parameters
         if self.dilation >= x.shape[-1]:
             # Every tap but the newest reads left padding: exactly a 1x1 convolution.
-            return F.conv1d(x, weight[:, :, -1:], self.conv.bias)
-        return F.conv1d(F.pad(x, (reach, 0)), weight, self.conv.bias, dilation=self.dilation)
+            return conv_any(x, weight[:, :, -1:], self.conv.bias)
+        return conv_any(F.pad(x, (reach, 0)), weight, self.conv.bias, self.dilation)
+
+
+class Projection(nn.Conv1d):
+    """The residual's 1x1 Conv1d, on (B, C_in, [1,] T) -> (B, C_out, [1,] T)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return conv_any(x, self.weight, self.bias)
 
 
 class CausalBlock(nn.Module):
@@ -43,7 +64,7 @@ class CausalBlock(nn.Module):
         self.conv1 = CausalConv1d(in_channels, out_channels, kernel_size, dilation)
         self.conv2 = CausalConv1d(out_channels, out_channels, kernel_size, dilation)
         self.negative_slope = negative_slope
-        self.residual = (nn.Conv1d(in_channels, out_channels, 1)
+        self.residual = (Projection(in_channels, out_channels, 1)
                          if in_channels != out_channels else nn.Identity())
 
     def forward(self, x: Tensor) -> Tensor:
@@ -87,7 +108,10 @@ class CausalCNNEncoder(nn.Module):
                 f"encoder expects input (B, T, {self.in_channels}); got {tuple(x.shape)}"
             )
         # The encoder's own dtype (float64 under trainer.precision=64-true); no copy otherwise.
-        return self.network(x.transpose(1, 2).to(self.linear.weight.dtype))
+        x = x.to(self.linear.weight.dtype)
+        # (B, C, 1, T) in channels-last memory: a view of a contiguous (B, T, C) input.
+        h = x.transpose(1, 2).unsqueeze(2).contiguous(memory_format=torch.channels_last)
+        return self.network(h).squeeze(2)
 
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
         return self.linear(masked_max_pool(self.features(x), lengths))
