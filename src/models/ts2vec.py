@@ -11,6 +11,9 @@ zeroed past each series' length, which is exactly what a series alone sees throu
 convolution's own zero padding: the outputs at valid steps do not depend on the padding. A
 convolution whose dilation reaches past the padded length T reads only padding through every
 tap but the centre one, so it is computed exactly as a 1x1 convolution with that tap.
+
+Like the causal CNN (src/models/encoder.py), the blocks run (1, k) conv2d on (B, C, 1, T)
+channels-last activations (faster on CPU, same values) and also accept (B, C, T).
 """
 
 from __future__ import annotations
@@ -19,11 +22,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from src.models.encoder import masked_max_pool
+from src.models.encoder import Projection, masked_max_pool
 
 
 class SamePadConv(nn.Module):
-    """Conv1d with "same" output length (odd receptive field): (B, C_in, T) -> (B, C_out, T)."""
+    """Conv1d with "same" output length (odd receptive field):
+    (B, C_in, [1,] T) -> (B, C_out, [1,] T)."""
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, dilation: int):
         super().__init__()
@@ -36,21 +40,27 @@ class SamePadConv(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         if self.dilation >= x.shape[-1]:
             centre = self.conv.kernel_size[0] // 2
-            return F.conv1d(x, self.conv.weight[:, :, centre:centre + 1], self.conv.bias)
+            weight = self.conv.weight[:, :, centre:centre + 1]
+            if x.ndim == 4:
+                return F.conv2d(x, weight.unsqueeze(2), self.conv.bias)
+            return F.conv1d(x, weight, self.conv.bias)
+        if x.ndim == 4:
+            return F.conv2d(x, self.conv.weight.unsqueeze(2), self.conv.bias,
+                            padding=(0, self.padding), dilation=(1, self.dilation))
         return F.conv1d(x, self.conv.weight, self.conv.bias, padding=self.padding,
                         dilation=self.dilation)
 
 
 class ConvBlock(nn.Module):
     """GELU -> conv -> GELU -> conv, plus a residual (1x1 projector when channels change or in
-    the final block). Each conv input is zeroed at padded steps: valid (B, 1, T) float."""
+    the final block). Each conv input is zeroed at padded steps: valid (B, 1, [1,] T) float."""
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, dilation: int,
                  final: bool):
         super().__init__()
         self.conv1 = SamePadConv(in_channels, out_channels, kernel_size, dilation)
         self.conv2 = SamePadConv(out_channels, out_channels, kernel_size, dilation)
-        self.projector = (nn.Conv1d(in_channels, out_channels, 1)
+        self.projector = (Projection(in_channels, out_channels, 1)
                           if in_channels != out_channels or final else None)
 
     def forward(self, x: Tensor, valid: Tensor) -> Tensor:
@@ -86,11 +96,13 @@ class TS2VecEncoder(nn.Module):
         valid = torch.arange(x.shape[1], device=x.device)[None, :] < lengths[:, None]  # (B, T)
         h = self.input_fc(x)  # (B, T, hidden)
         m = valid if keep is None else valid & keep
-        h = (h * m[..., None]).transpose(1, 2)  # (B, hidden, T)
-        v = valid[:, None, :].to(h.dtype)
+        # (B, hidden, 1, T) in channels-last memory (B, T, hidden): a view, no copy
+        h = (h * m[..., None]).transpose(1, 2).unsqueeze(2)
+        h = h.contiguous(memory_format=torch.channels_last)
+        v = valid[:, None, None, :].to(h.dtype)
         for block in self.blocks:
             h = block(h, v)
-        return self.repr_dropout(h).transpose(1, 2)
+        return self.repr_dropout(h.squeeze(2)).transpose(1, 2)
 
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
         return masked_max_pool(self.per_timestep(x, lengths).transpose(1, 2), lengths)
