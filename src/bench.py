@@ -192,19 +192,26 @@ def bench_shape(name: str, steps: int, warmup: int, gflops: float) -> dict:
 
 
 def bench_bank(sizes: list[int], queries: int = 64, dim: int = 100, reps: int = 3) -> dict:
+    """Seconds per exact L1 search of `queries` rows, the batch excluded, with each backend
+    (faiss: `bank_search_s_n<N>`, the default; torch.cdist chunks: `bank_search_torch_s_n<N>`)."""
     from src.models.bank import NNBank
 
     out = {}
     for n in sizes:
-        bank = NNBank(n, dim, 65536)
-        bank.replace_all(torch.randn(n, dim))
+        values = torch.randn(n, dim)
         q = torch.randn(queries, dim)
         exclude = torch.arange(queries)
-        bank.nearest(q, exclude)
-        start = time.perf_counter()
-        for _ in range(reps):
-            bank.nearest(q, exclude)
-        out[f"bank_search_s_n{n}"] = round((time.perf_counter() - start) / reps, 4)
+        found = {}
+        for search, key in (("faiss", "bank_search_s_n"), ("torch", "bank_search_torch_s_n")):
+            bank = NNBank(n, dim, 65536, search)
+            bank.replace_all(values)
+            found[search] = bank.nearest(q, exclude)
+            start = time.perf_counter()
+            for _ in range(reps):
+                bank.nearest(q, exclude)
+            out[f"{key}{n}"] = round((time.perf_counter() - start) / reps, 4)
+            del bank
+        out[f"bank_same_result_n{n}"] = bool(torch.equal(found["faiss"], found["torch"]))
     out["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     return out
 

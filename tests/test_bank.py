@@ -2,29 +2,32 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from src.losses.triplet import triplet_loss
-from src.models.bank import NNBank
+from src.models.bank import SEARCHES, NNBank
 from src.systems.triplet import TripletSystem
 
 
-def _bank(values: list[list[float]], chunk: int = 1024) -> NNBank:
-    bank = NNBank(len(values), len(values[0]), chunk)
+def _bank(values: list[list[float]], chunk: int = 1024, search: str = "torch") -> NNBank:
+    bank = NNBank(len(values), len(values[0]), chunk, search)
     bank.replace_all(torch.tensor(values))
     return bank
 
 
-def test_nearest_excludes_self_and_the_batch():
-    bank = _bank([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [5.0, 5.0], [1.0, 0.0]])
+@pytest.mark.parametrize("search", SEARCHES)
+def test_nearest_excludes_self_and_the_batch(search):
+    bank = _bank([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [5.0, 5.0], [1.0, 0.0]], search=search)
     q = torch.tensor([[0.0, 0.0]])
     assert bank.nearest(q, exclude=torch.tensor([0])).item() == 1
     assert bank.nearest(q, exclude=torch.tensor([0, 1, 2])).item() == 4
 
 
-def test_nearest_uses_l1_not_l2():
+@pytest.mark.parametrize("search", SEARCHES)
+def test_nearest_uses_l1_not_l2(search):
     # From the origin: (1, 1) is nearer in L2 (1.41 < 1.9), (1.9, 0) nearer in L1 (1.9 < 2).
-    bank = _bank([[1.0, 1.0], [1.9, 0.0]])
+    bank = _bank([[1.0, 1.0], [1.9, 0.0]], search=search)
     assert bank.nearest(torch.zeros(1, 2), exclude=torch.tensor([], dtype=torch.long)).item() == 1
 
 
@@ -33,7 +36,7 @@ def test_chunked_search_equals_one_block_and_brute_force():
     values = torch.randn(1000, 16, generator=g)
     q = torch.randn(7, 16, generator=g)
     exclude = torch.tensor([3, 10, 999])
-    small, big = NNBank(1000, 16, 37), NNBank(1000, 16, 4096)
+    small, big = NNBank(1000, 16, 37, "torch"), NNBank(1000, 16, 4096, "torch")
     small.replace_all(values)
     big.replace_all(values)
     d = torch.cdist(q, values, p=1)
@@ -42,8 +45,23 @@ def test_chunked_search_equals_one_block_and_brute_force():
     assert torch.equal(big.nearest(q, exclude), d.argmin(1))
 
 
+def test_faiss_search_equals_brute_force_with_excluded_rows():
+    g = torch.Generator().manual_seed(1)
+    values = torch.randn(3000, 20, generator=g)
+    q = values[:64] + 0.01 * torch.randn(64, 20, generator=g)  # each query's twin is excluded
+    exclude = torch.arange(64)
+    bank = NNBank(3000, 20, 512, "faiss")
+    bank.replace_all(values)
+    d = torch.cdist(q, values, p=1)
+    d[:, exclude] = float("inf")
+    assert torch.equal(bank.nearest(q, exclude), d.argmin(1))
+    assert torch.equal(bank._nearest_faiss(q, exclude), d.argmin(1))  # the path it took
+    # every row excluded: no neighbour
+    assert bank.nearest(q[:2], torch.arange(3000)).tolist() == [-1, -1]
+
+
 def test_unfilled_rows_and_empty_banks_give_no_neighbour():
-    bank = NNBank(4, 2, 16)
+    bank = NNBank(4, 2, 16, "faiss")
     bank.update(torch.tensor([2]), torch.tensor([[3.0, 3.0]]))
     q = torch.zeros(2, 2)
     assert bank.nearest(q, exclude=torch.tensor([0])).tolist() == [2, 2]
@@ -56,7 +74,8 @@ def _system(p: float, per_sample: bool = False, n_train: int = 6) -> TripletSyst
     enc = CausalCNNEncoder(2, 4, 2, 4, 3, 3, 0.01)
     return TripletSystem(enc, triplet_loss, lambda params: torch.optim.Adam(params), n_train,
                          nn_enabled=True, nn_p=p, nn_per_sample=per_sample, nn_warmup_epochs=0,
-                         bank_mode="epoch", bank_chunk_size=8, length_buckets=1,
+                         bank_mode="epoch", bank_chunk_size=8, bank_search="torch",
+                         length_buckets=1,
                          seed=0)
 
 

@@ -30,4 +30,5 @@ system:
   nn_warmup_epochs: 0
   bank_mode: epoch
   bank_chunk_size: 65536
+  bank_search: torch     # unused (no NN positive)
   length_buckets: 4      # encode the views in <= 4 groups of similar length (exact, faster)

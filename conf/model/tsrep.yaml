@@ -24,6 +24,7 @@ bank:
   per_sample: false      # false: one draw per batch (reference); true: one per sample
   warmup_epochs: 30
   chunk_size: 65536      # bank rows per distance block (bounds search memory)
+  search: faiss          # exact L1 search: faiss (CPU, 2-3x faster) | torch (cdist in chunks)
 
 system:
   _target_: src.systems.triplet.TripletSystem
@@ -34,5 +35,6 @@ system:
   nn_warmup_epochs: ${model.bank.warmup_epochs}
   bank_mode: ${model.bank.mode}
   bank_chunk_size: ${model.bank.chunk_size}
+  bank_search: ${model.bank.search}
   gather_negatives: false  # DDP: true = batch negatives from every rank (with gradients)
   length_buckets: 4      # encode the views in <= 4 groups of similar length (exact, faster)

@@ -1,9 +1,27 @@
-"""Nearest-neighbour bank S of train-set representations (TS-Rep's NN positive)."""
+"""Nearest-neighbour bank S of train-set representations (TS-Rep's NN positive).
+
+Two exact L1 searches (`search`): "torch", torch.cdist over blocks of `chunk_size` rows
+(any device); "faiss", faiss's brute-force L1 k-NN (`faiss.knn`, CPU, bounded memory),
+2-3x faster on CPU. Both return the nearest allowed row; only exact distance ties may be
+broken differently. The faiss path is taken for a CPU float32 bank whose rows are all filled
+(epoch mode always, online mode once every row was written); otherwise torch's.
+"""
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
+
+SEARCHES = ("torch", "faiss")
+
+
+def _faiss():
+    try:
+        import faiss
+    except ImportError as err:  # pragma: no cover - faiss-cpu is a dependency
+        raise ImportError("model.bank.search=faiss needs faiss-cpu (pip install faiss-cpu); "
+                          "or use model.bank.search=torch") from err
+    return faiss
 
 
 class NNBank(nn.Module):
@@ -13,11 +31,16 @@ class NNBank(nn.Module):
     bounded by queries x chunk_size distances, whatever N is.
     """
 
-    def __init__(self, size: int, dim: int, chunk_size: int):
+    def __init__(self, size: int, dim: int, chunk_size: int, search: str):
         super().__init__()
+        if search not in SEARCHES:
+            raise ValueError(f"model.bank.search must be one of {SEARCHES}; got {search!r}")
+        if search == "faiss":
+            _faiss()
         self.register_buffer("values", torch.zeros(size, dim))
         self.register_buffer("filled", torch.zeros(size, dtype=torch.bool))
         self.chunk_size = chunk_size
+        self.search = search
 
     @torch.no_grad()
     def update(self, index: Tensor, z: Tensor) -> None:
@@ -37,6 +60,9 @@ class NNBank(nn.Module):
 
         queries (Q, L), exclude (E,) train indices -> (Q,) int64, -1 where no row qualifies.
         """
+        if (self.search == "faiss" and self.values.device.type == "cpu"
+                and self.values.dtype == torch.float32 and bool(self.filled.all())):
+            return self._nearest_faiss(queries, exclude)
         allowed = self.filled.clone()
         allowed[exclude] = False
         best = torch.full((queries.shape[0],), float("inf"), device=queries.device)
@@ -54,3 +80,18 @@ class NNBank(nn.Module):
             best = torch.where(better, dmin, best)
             best_idx = torch.where(better, arg + lo, best_idx)
         return best_idx
+
+    def _nearest_faiss(self, queries: Tensor, exclude: Tensor) -> Tensor:
+        """The k = |exclude| + 1 nearest rows hold at least one allowed row: the first one."""
+        faiss = _faiss()
+        faiss.omp_set_num_threads(torch.get_num_threads())
+        excluded = torch.zeros(self.values.shape[0], dtype=torch.bool)
+        excluded[exclude.cpu()] = True
+        k = min(int(excluded.sum()) + 1, self.values.shape[0])
+        q = queries.detach().to("cpu", torch.float32).contiguous().numpy()
+        _, idx = faiss.knn(q, self.values.numpy(), k, metric=faiss.METRIC_L1)
+        cand = torch.from_numpy(idx).long()  # (Q, k), nearest first
+        ok = (cand >= 0) & ~excluded[cand.clamp(min=0)]
+        first = ok.to(torch.uint8).argmax(dim=1)  # first allowed candidate
+        best = cand.gather(1, first[:, None]).squeeze(1)
+        return torch.where(ok.any(dim=1), best, torch.full_like(best, -1)).to(queries.device)

@@ -33,7 +33,7 @@ class TripletSystem(L.LightningModule):
     def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor, Tensor], Tensor],
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
-                 bank_chunk_size: int, length_buckets: int, seed: int,
+                 bank_chunk_size: int, bank_search: str, length_buckets: int, seed: int,
                  gather_negatives: bool = False):
         super().__init__()
         if bank_mode not in ("epoch", "online"):
@@ -48,7 +48,7 @@ class TripletSystem(L.LightningModule):
         self.bank_mode = bank_mode
         self.length_buckets = length_buckets
         self.gather_negatives = gather_negatives
-        self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size)
+        self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
         self.seed = seed
 
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
