@@ -150,7 +150,7 @@ def matmul_gflops(n: int = 1024, reps: int = 20) -> float:
     return 2.0 * n**3 * reps / (time.perf_counter() - start) / 1e9
 
 
-def bench_shape(name: str, steps: int, warmup: int, gflops: float) -> dict:
+def bench_shape(name: str, steps: int, warmup: int, gflops: float, bf16: bool = False) -> dict:
     shape = make_shape(name)
     varying = len({s.shape[0] for s in shape.series}) > 1
     enc = paper_encoder(shape.series[0].shape[1])
@@ -170,6 +170,17 @@ def bench_shape(name: str, steps: int, warmup: int, gflops: float) -> dict:
     ours = _median_time(lambda v: ours_step(enc, opt, v), views, warmup)
     base = _median_time(lambda v: baseline_step(ref, ref_opt, v, varying), views, warmup)
 
+    extra = {}
+    if bf16:  # trainer.precision=bf16-mixed: the same step under CPU bf16 autocast
+        bf_enc = paper_encoder(shape.series[0].shape[1])
+        bf_opt = torch.optim.Adam(bf_enc.parameters(), lr=1e-3)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            with torch.no_grad():
+                bf_loss = float(triplet_loss(*views[0].split(bf_enc(views[0].x, views[0].lengths))))
+            bf = _median_time(lambda v: ours_step(bf_enc, bf_opt, v), views, warmup)
+        extra = {"ours_bf16_s_per_step": round(bf, 4), "bf16_speedup": round(ours / bf, 2),
+                 "loss_bf16": round(bf_loss, 6)}
+
     flops = 3.0 * statistics.median(encoder_flops(enc, v.lengths.tolist()) for v in views)
     limit_s = flops / (gflops * 1e9)
 
@@ -184,7 +195,7 @@ def bench_shape(name: str, steps: int, warmup: int, gflops: float) -> dict:
         "baseline_s_per_step": round(base, 4), "ours_s_per_step": round(ours, 4),
         "ratio": round(base / ours, 2), "flops_per_step": flops,
         "flop_limited_s_per_step": round(limit_s, 4), "limit_fraction": round(limit_s / ours, 3),
-        "loss_ours": round(ours_loss, 6), "loss_baseline": round(ref_loss, 6),
+        "loss_ours": round(ours_loss, 6), "loss_baseline": round(ref_loss, 6), **extra,
         "encode_series_per_s": round(per_s, 1),
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "threads": torch.get_num_threads(),
@@ -222,6 +233,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--shapes", default=",".join(SHAPES))
     p.add_argument("--profile", metavar="SHAPE", help="print a torch profile of one of our steps")
     p.add_argument("--threads", type=int, help="torch threads (default: torch's)")
+    p.add_argument("--bf16", action="store_true",
+                   help="also time our step under bf16 autocast (trainer.precision=bf16-mixed)")
     p.add_argument("--one", help=argparse.SUPPRESS)  # internal: run one shape in this process
     p.add_argument("--gflops", type=float, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -243,7 +256,7 @@ def main(argv: list[str] | None = None) -> None:
             sizes = [10**4, 10**5] if args.quick else [10**4, 10**5, 10**6]
             print(json.dumps({"shape": "nn_bank", **bench_bank(sizes)}))
         else:
-            print(json.dumps(bench_shape(args.one, steps, warmup, args.gflops)))
+            print(json.dumps(bench_shape(args.one, steps, warmup, args.gflops, args.bf16)))
         return
     gflops = matmul_gflops()
     print(json.dumps({"shape": "machine", "matmul_fp32_gflops": round(gflops, 1),
@@ -251,6 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     for name in [*args.shapes.split(","), "bank"]:
         cmd = [sys.executable, "-m", "src.bench", "--one", name, "--gflops", str(gflops)]
         cmd += ["--quick"] if args.quick else []
+        cmd += ["--bf16"] if args.bf16 else []
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise SystemExit(f"benchmark of {name} failed:\n{res.stderr[-2000:]}")
