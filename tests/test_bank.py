@@ -68,19 +68,21 @@ def test_unfilled_rows_and_empty_banks_give_no_neighbour():
     assert bank.nearest(q, exclude=torch.tensor([2])).tolist() == [-1, -1]
 
 
-def _system(p: float, per_sample: bool = False, n_train: int = 6) -> TripletSystem:
+def _system(p: float, per_sample: bool = False, n_train: int = 6, search: str = "torch"
+            ) -> TripletSystem:
     from src.models.encoder import CausalCNNEncoder
 
     enc = CausalCNNEncoder(2, 4, 2, 4, 3, 3, 0.01)
     return TripletSystem(enc, triplet_loss, lambda params: torch.optim.Adam(params), n_train,
                          nn_enabled=True, nn_p=p, nn_per_sample=per_sample, nn_warmup_epochs=0,
-                         bank_mode="epoch", bank_chunk_size=8, bank_search="torch",
+                         bank_mode="epoch", bank_chunk_size=8, bank_search=search,
                          length_buckets=1,
                          seed=0)
 
 
-def test_replacement_is_detached_and_from_the_bank():
-    system = _system(p=1.0)
+@pytest.mark.parametrize("search", SEARCHES)
+def test_replacement_is_detached_and_from_the_bank(search):
+    system = _system(p=1.0, search=search)
     system.bank.replace_all(torch.arange(18, dtype=torch.float32).reshape(6, 3))
     z_pos = torch.zeros(2, 3, requires_grad=True)
     new, picked = system.nearest_positive(z_pos, index=torch.tensor([0, 1]))
@@ -111,3 +113,11 @@ def test_bernoulli_per_batch_vs_per_sample(monkeypatch):
         fractions.append(pb.float().mean().item())
     assert mixed_batches > 100
     assert 0.4 < sum(fractions) / len(fractions) < 0.6
+
+
+def test_benchmark_bank_line_times_both_searches_and_they_agree():
+    from src.bench import bench_bank
+
+    out = bench_bank([2000], queries=8, dim=10, reps=1)
+    assert out["bank_same_result_n2000"] is True
+    assert out["bank_search_s_n2000"] > 0 and out["bank_search_torch_s_n2000"] > 0
