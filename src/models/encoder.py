@@ -22,12 +22,14 @@ from torch import Tensor, nn
 from torch.nn.utils.parametrizations import weight_norm
 
 
-def conv_any(x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1) -> Tensor:
+def conv_any(x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1,
+             padding: int = 0) -> Tensor:
     """conv1d of x (B, C_in, T) with weight (C_out, C_in, k), or the same as a (1, k) conv2d
-    when x is (B, C_in, 1, T) -> (B, C_out, [1,] T). No padding."""
+    when x is (B, C_in, 1, T) -> (B, C_out, [1,] T). `padding`: zeros on both sides of T."""
     if x.ndim == 4:
-        return F.conv2d(x, weight.unsqueeze(2), bias, dilation=(1, dilation))
-    return F.conv1d(x, weight, bias, dilation=dilation)
+        return F.conv2d(x, weight.unsqueeze(2), bias, padding=(0, padding),
+                        dilation=(1, dilation))
+    return F.conv1d(x, weight, bias, padding=padding, dilation=dilation)
 
 
 class CausalConv1d(nn.Module):

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from src.models.encoder import Projection, masked_max_pool
+from src.models.encoder import Projection, conv_any, masked_max_pool
 
 
 class SamePadConv(nn.Module):
@@ -40,15 +40,8 @@ class SamePadConv(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         if self.dilation >= x.shape[-1]:
             centre = self.conv.kernel_size[0] // 2
-            weight = self.conv.weight[:, :, centre:centre + 1]
-            if x.ndim == 4:
-                return F.conv2d(x, weight.unsqueeze(2), self.conv.bias)
-            return F.conv1d(x, weight, self.conv.bias)
-        if x.ndim == 4:
-            return F.conv2d(x, self.conv.weight.unsqueeze(2), self.conv.bias,
-                            padding=(0, self.padding), dilation=(1, self.dilation))
-        return F.conv1d(x, self.conv.weight, self.conv.bias, padding=self.padding,
-                        dilation=self.dilation)
+            return conv_any(x, self.conv.weight[:, :, centre:centre + 1], self.conv.bias)
+        return conv_any(x, self.conv.weight, self.conv.bias, self.dilation, self.padding)
 
 
 class ConvBlock(nn.Module):
