@@ -18,6 +18,10 @@ threads: null
 # Continue the run in hydra.run.dir from checkpoints/last.ckpt (its saved config is reused).
 resume: false
 
+# A multirun job refuses to start when src/ or conf/ changed since its sweep began
+# (src.sweep.check_source; docs/experiments.md, Resume).
+sweep_source_check: true
+
 checkpoint:
   every_n_steps: 500  # also saved at the end; 0 = only at the end
 

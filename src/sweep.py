@@ -20,6 +20,7 @@ train.py hooks (the import also silences Hydra's schema warning for hydra/launch
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import sys
 import warnings
@@ -47,7 +48,67 @@ ANOMALY_KEYS = ("anomaly/f1", "anomaly/auroc", "anomaly/fpr95")
 
 class SweepError(ValueError):
     """A sweep that cannot give the table it is for (e.g. anomaly detection without a nominal
-    class); raised before any job starts."""
+    class), raised before any job starts; or a job whose code or configs changed since its
+    sweep started (check_source)."""
+
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+# What a job runs: the code it imports and the configs it composes from disk.
+SOURCE_GLOBS = ("src/**/*.py", "conf/**/*.yaml")
+SOURCE_FILE = ".sweep_source.json"  # in the sweep folder, written by SweepCallback
+
+
+def source_fingerprint(root: str | Path = PROJECT_ROOT) -> dict[str, str]:
+    """{path relative to root: sha1 of its bytes} for every file of SOURCE_GLOBS."""
+    root = Path(root)
+    return {str(p.relative_to(root)): hashlib.sha1(p.read_bytes()).hexdigest()
+            for pattern in SOURCE_GLOBS for p in sorted(root.glob(pattern)) if p.is_file()}
+
+
+def record_source(sweep_dir: str | Path, root: str | Path = PROJECT_ROOT) -> Path:
+    """Write the source fingerprint a multirun starts with to sweep_dir/SOURCE_FILE."""
+    path = Path(sweep_dir) / SOURCE_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"root": str(root), "files": source_fingerprint(root)},
+                               indent=1))
+    return path
+
+
+def check_source(sweep_dir: str | Path, root: str | Path = PROJECT_ROOT) -> None:
+    """Raise SweepError when src/ or conf/ under root differ from what the multirun in
+    sweep_dir started with (its SOURCE_FILE), naming the changed files. Without a recorded
+    fingerprint (a multirun without SweepCallback) nothing is checked."""
+    path = Path(sweep_dir) / SOURCE_FILE
+    if not path.exists():
+        return
+    try:
+        recorded = json.loads(path.read_text())["files"]
+    except (OSError, ValueError, KeyError):
+        raise SweepError(f"{path} is not a sweep source record; delete it and rerun the "
+                         "sweep") from None
+    now = source_fingerprint(root)
+    changed = sorted(f for f in recorded.keys() & now.keys() if recorded[f] != now[f])
+    changed += [f"{f} (new)" for f in sorted(now.keys() - recorded.keys())]
+    changed += [f"{f} (deleted)" for f in sorted(recorded.keys() - now.keys())]
+    if changed:
+        shown = ", ".join(changed[:5]) + (f" and {len(changed) - 5} more" if len(changed) > 5
+                                          else "")
+        raise SweepError(
+            f"the code or configs in {root} changed since this multirun started ({shown}); "
+            f"this job would run with them, unlike the jobs before it. Rerun the sweep (its "
+            f"finished jobs are skipped), or run sweeps from a frozen copy of the tree "
+            f"(docs/experiments.md, Resume); sweep_source_check=false turns this off")
+
+
+def check_job_source(cfg: DictConfig) -> None:
+    """For train.py's main(): check_source for a multirun job (see SweepCallback)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return
+    if cfg.get("sweep_source_check", True):
+        check_source(HydraConfig.get().sweep.dir)
 
 
 def _is_featurizer(cfg: DictConfig) -> bool:
@@ -188,9 +249,11 @@ def check_requirements(jobs: list[Job], require: list[str]) -> None:
 class SweepCallback(Callback):
     """Checks a multirun before it starts and reports how many of its jobs are skipped.
 
-    on_multirun_start: composes every job (as the basic sweeper will), raises SweepError if a
-    key of `require` is unset in one (e.g. dataset.eval.nominal_class for paper_anomaly), and
-    prints how many jobs are already finished in the sweep folder (skipped by train.py).
+    on_multirun_start: records the source fingerprint of src/ and conf/ in the sweep folder
+    (each job refuses to start if it changed: check_job_source), composes every job (as the
+    basic sweeper will), raises SweepError if a key of `require` is unset in one (e.g.
+    dataset.eval.nominal_class for paper_anomaly), and prints how many jobs are already
+    finished in the sweep folder (skipped by train.py).
     on_multirun_end: prints how many jobs were skipped, finished now, and are still unfinished.
     """
 
@@ -202,6 +265,7 @@ class SweepCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
 
+        record_source(config.hydra.sweep.dir)
         if not str(config.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
             return  # another sweeper chooses its jobs itself
         self.jobs = sweep_jobs(config, GlobalHydra.instance().config_loader())

@@ -22,7 +22,7 @@ from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
 from src.runs import RunError
-from src.sweep import skip_finished, with_length
+from src.sweep import SweepError, check_job_source, skip_finished, with_length
 
 log = logging.getLogger(__name__)
 
@@ -152,8 +152,9 @@ def main(cfg: DictConfig) -> None:
     if skip_finished(cfg, run_dir):
         return
     try:
+        check_job_source(cfg)
         metrics = train(cfg, run_dir)
-    except (DataError, RunError) as e:
+    except (DataError, RunError, SweepError) as e:
         raise SystemExit(f"error: {e}") from None
     except FloatingPointError as e:
         raise SystemExit(f"error: {e} ({run_dir / 'checkpoints' / 'last.ckpt'})") from None

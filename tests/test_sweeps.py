@@ -391,3 +391,60 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
     assert all(j.finished for j in _jobs(args))
     if missing:
         pytest.skip(f"conf/model/{missing[0]}.yaml is not written yet")
+
+
+# --- the source guard: a job refuses code or configs changed since its sweep started ------
+
+def test_check_source_names_changed_new_and_deleted_files(tmp_path):
+    (tmp_path / "src" / "models").mkdir(parents=True)
+    (tmp_path / "conf").mkdir()
+    (tmp_path / "src" / "models" / "a.py").write_text("x = 1\n")
+    (tmp_path / "conf" / "b.yaml").write_text("k: 1\n")
+    (tmp_path / "conf" / "notes.txt").write_text("not a config")  # not part of the source
+    sweep_dir = tmp_path / "multirun"
+    sweep.record_source(sweep_dir, tmp_path)
+    assert set(json.loads((sweep_dir / sweep.SOURCE_FILE).read_text())["files"]) == {
+        "src/models/a.py", "conf/b.yaml"}
+    sweep.check_source(sweep_dir, tmp_path)  # unchanged: passes
+    (tmp_path / "conf" / "notes.txt").write_text("edited")
+    sweep.check_source(sweep_dir, tmp_path)
+
+    (tmp_path / "src" / "models" / "a.py").write_text("x = 2\n")
+    with pytest.raises(sweep.SweepError, match=r"changed since this multirun started "
+                                               r"\(src/models/a\.py\)"):
+        sweep.check_source(sweep_dir, tmp_path)
+    (tmp_path / "src" / "models" / "a.py").write_text("x = 1\n")
+    (tmp_path / "conf" / "b.yaml").unlink()
+    (tmp_path / "conf" / "c.yaml").write_text("k: 2\n")
+    with pytest.raises(sweep.SweepError, match=r"conf/c\.yaml \(new\), conf/b\.yaml \(deleted\)"):
+        sweep.check_source(sweep_dir, tmp_path)
+    sweep.check_source(tmp_path / "other_sweep", tmp_path)  # nothing recorded: no check
+    (sweep_dir / sweep.SOURCE_FILE).write_text("{")
+    with pytest.raises(sweep.SweepError, match="not a sweep source record"):
+        sweep.check_source(sweep_dir, tmp_path)
+
+
+def test_a_multirun_job_refuses_source_changed_since_the_sweep_started(tmp_path):
+    record = sweep.record_source
+
+    def record_then_edit(sweep_dir, root=sweep.PROJECT_ROOT):
+        """Record, then pretend src/train.py was edited after the sweep began."""
+        path = record(sweep_dir, root)
+        recorded = json.loads(path.read_text())
+        assert recorded["files"]["src/train.py"] != "0" * 40
+        recorded["files"]["src/train.py"] = "0" * 40
+        path.write_text(json.dumps(recorded))
+        return path
+
+    extra = TINY + TINY_CNN + SMALL_L
+    args = ["dataset=basicmotions", "seed=0", f"hydra.sweep.dir={tmp_path}", *extra,
+            _exclude(extra)]
+    with patch.object(sweep, "record_source", record_then_edit), \
+            pytest.raises(AssertionError, match=r"error: the code or configs .* changed since "
+                                                r"this multirun started \(src/train\.py\)"):
+        _multirun(args)
+    assert not list(tmp_path.rglob("metrics.json"))
+
+    _multirun(args)  # a rerun records the tree as it is now, and runs
+    assert len(list(tmp_path.rglob("metrics.json"))) == 1
+    sweep.check_source(tmp_path)

@@ -9,4 +9,9 @@ job:
     override_dirname:
       # seed groups runs of one configuration; paths and thread counts would only clutter
       # (a "/" in a value would even nest folders)
-      exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path]
+      exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path, sweep_source_check]
+callbacks:
+  # every multirun: counts finished (skipped) jobs and records src/ + conf/ for the jobs'
+  # source check; the experiments add their `require` keys to it
+  sweep:
+    _target_: src.sweep.SweepCallback
