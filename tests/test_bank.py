@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -121,3 +125,12 @@ def test_benchmark_bank_line_times_both_searches_and_they_agree():
     out = bench_bank([2000], queries=8, dim=10, reps=1)
     assert out["bank_same_result_n2000"] is True
     assert out["bank_search_s_n2000"] > 0 and out["bank_search_torch_s_n2000"] > 0
+
+
+def test_faiss_loader_fallbacks_are_not_logged_at_info():
+    """Hydra logs at INFO: faiss's loader must not print its SIMD-fallback ModuleNotFoundErrors."""
+    code = ("import logging; logging.basicConfig(level=logging.INFO); "
+            "from src.models.bank import NNBank; NNBank(4, 2, 2, 'faiss')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], check=True)
+    assert "faiss.loader" not in out.stderr, out.stderr

@@ -9,6 +9,8 @@ broken differently. The faiss path is taken for a CPU float32 bank whose rows ar
 
 from __future__ import annotations
 
+import logging
+
 import torch
 from torch import Tensor, nn
 
@@ -16,6 +18,9 @@ SEARCHES = ("torch", "faiss")
 
 
 def _faiss():
+    # faiss's loader logs each SIMD build it could not load (ModuleNotFoundError lines at INFO,
+    # which Hydra's job logging prints in every run): only its warnings are worth showing.
+    logging.getLogger("faiss.loader").setLevel(logging.WARNING)
     try:
         import faiss
     except ImportError as err:  # pragma: no cover - faiss-cpu is a dependency
