@@ -79,13 +79,37 @@ def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     return evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
 
 
+ENV_PACKAGES = ("torch", "lightning", "numpy", "scikit-learn", "faiss-cpu", "aeon",
+                "hydra-core", "omegaconf", "tsrep-framework")
+
+
+def environment() -> dict[str, str | None]:
+    """Python, platform and the installed versions of ENV_PACKAGES (None: not installed).
+
+    A seed fixes a run only together with these (and the thread count): a float reduction
+    order or a library default that changes between versions is another trajectory."""
+    import platform
+    from importlib import metadata
+
+    env: dict[str, str | None] = {"python": platform.python_version(),
+                                  "platform": platform.platform()}
+    for name in ENV_PACKAGES:
+        try:
+            env[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            env[name] = None
+    return env
+
+
 def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
-    """The config this run trains with. A fresh run saves it as run_dir/run_config.yaml;
-    `resume=true` reloads it from there, so only the run folder has to be named."""
+    """The config this run trains with. A fresh run saves it as run_dir/run_config.yaml
+    (and the package versions as run_dir/environment.json); `resume=true` reloads the config
+    from there, so only the run folder has to be named."""
     path = run_dir / "run_config.yaml"
     if not cfg.get("resume"):
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(OmegaConf.to_container(cfg, resolve=False), path)
+        write_json_atomic(run_dir / "environment.json", environment())
         return cfg
     if not path.exists():
         raise RunError(f"resume=true, but {path} does not exist: nothing to resume in {run_dir}")

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import lightning as L
+import numpy as np
 import pytest
 import torch
 
@@ -78,6 +79,8 @@ def test_cli_run_writes_every_output(tmp_path, dataset):
     run_dir, res = _run_cli(tmp_path, dataset, ["eval.after_train=false"])
     assert f"run folder: {run_dir}" in res.stdout
     assert (run_dir / ".hydra" / "config.yaml").exists()
+    env = json.loads((run_dir / "environment.json").read_text())
+    assert env["torch"] == torch.__version__ and env["numpy"] == np.__version__
     metrics = json.loads((run_dir / "metrics.json").read_text())
     for key in ("dataset", "model", "seed", "steps", "train_time_s", "cluster/nmi",
                 "cluster/silhouette", "cluster/dbi"):
