@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import torch
@@ -12,6 +11,7 @@ import torch
 from src.losses.triplet import triplet_loss
 from src.models.bank import SEARCHES, NNBank
 from src.systems.triplet import TripletSystem
+from tests.conftest import REPO
 
 
 def _bank(values: list[list[float]], chunk: int = 1024, search: str = "torch") -> NNBank:
@@ -132,5 +132,5 @@ def test_faiss_loader_fallbacks_are_not_logged_at_info():
     code = ("import logging; logging.basicConfig(level=logging.INFO); "
             "from src.models.bank import NNBank; NNBank(4, 2, 2, 'faiss')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=Path(__file__).resolve().parents[1], check=True)
+                         cwd=REPO, check=True)
     assert "faiss.loader" not in out.stderr, out.stderr

@@ -16,11 +16,12 @@ from torch import Tensor, nn
 
 SEARCHES = ("torch", "faiss")
 
+# faiss's loader logs each SIMD build it could not load (ModuleNotFoundError lines at INFO,
+# which Hydra's job logging prints in every run): only its warnings are worth showing.
+logging.getLogger("faiss.loader").setLevel(logging.WARNING)
+
 
 def _faiss():
-    # faiss's loader logs each SIMD build it could not load (ModuleNotFoundError lines at INFO,
-    # which Hydra's job logging prints in every run): only its warnings are worth showing.
-    logging.getLogger("faiss.loader").setLevel(logging.WARNING)
     try:
         import faiss
     except ImportError as err:  # pragma: no cover - faiss-cpu is a dependency
