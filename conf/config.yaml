@@ -27,3 +27,7 @@ checkpoint:
 
 eval:
   after_train: true   # run src.evaluate's downstream tasks at the end of training
+
+# A fresh run refuses a run folder that already holds a run (resume=true continues it);
+# overwrite=true deletes that run's artefacts and trains anew.
+overwrite: false

@@ -26,7 +26,7 @@ from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
 from src.data.series import SeriesSet, Splits, strip_trailing_nan
-from src.data.standardise import standardise
+from src.data.standardise import standardise, to_float32
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 SAVE_FORMAT = "tsrep-api/1"
@@ -56,6 +56,41 @@ PARAMS: dict[str, str] = {
 }
 _ABSENT = object()
 
+# What each constructor argument accepts (checked by TSRep.config, i.e. at fit, as sklearn
+# asks): (type, lowest, highest, lowest excluded); None = no bound.
+_INT, _REAL, _BOOL, _STR = (int,), (int, float), (bool,), (str,)
+LIMITS: dict[str, tuple[tuple[type, ...], float | None, float | None, bool]] = {
+    "max_steps": (_INT, 1, None, False), "out_dim": (_INT, 1, None, False),
+    "channels": (_INT, 1, None, False), "depth": (_INT, 1, None, False),
+    "reduced_size": (_INT, 1, None, False), "kernel_size": (_INT, 1, None, False),
+    "negative_slope": (_REAL, 0, None, False), "min_frac": (_REAL, 0, 1, True),
+    "max_frac": (_REAL, 0, 1, True), "lr": (_REAL, 0, None, True),
+    "nn_enabled": (_BOOL, None, None, False), "nn_p": (_REAL, 0, 1, False),
+    "nn_warmup_epochs": (_INT, 0, None, False), "bank_mode": (_STR, None, None, False),
+    "batch_size": (_INT, 2, None, False), "eval_batch_size": (_INT, 1, None, False),
+    "standardise": (_BOOL, None, None, False), "seed": (_INT, 0, None, False),
+    "threads": (_INT, 1, None, False), "accelerator": (_STR, None, None, False),
+}
+CHOICES = {"bank_mode": ("epoch", "online")}
+
+
+def check_param(name: str, value: Any) -> None:
+    """ValueError naming the TSRep argument when `value` is of the wrong type or range."""
+    types, low, high, open_low = LIMITS[name]
+    ok = isinstance(value, (*types, *((np.integer,) if int in types else ()),
+                            *((np.floating,) if float in types else ())))
+    if ok and bool not in types and isinstance(value, bool):
+        ok = False
+    if not ok:
+        kind = " or ".join(t.__name__ for t in types)
+        raise ValueError(f"TSRep({name}={value!r}): expected {kind}")
+    if name in CHOICES and value not in CHOICES[name]:
+        raise ValueError(f"TSRep({name}={value!r}): choose one of {list(CHOICES[name])}")
+    if low is not None and (value <= low if open_low else value < low):
+        raise ValueError(f"TSRep({name}={value!r}): must be {'>' if open_low else '>='} {low}")
+    if high is not None and value > high:
+        raise ValueError(f"TSRep({name}={value!r}): must be <= {high}")
+
 
 @functools.lru_cache(maxsize=16)
 def _compose(overrides: tuple[str, ...]) -> DictConfig:
@@ -84,11 +119,13 @@ def _plain(value: Any) -> Any:
 
 
 def _numeric(x: Any, name: str) -> np.ndarray:
+    """x as a float32 (if it is float32) or float64 array: never cast down before the
+    float64 standardisation, so 1e8 + N(0, 1) keeps its variance."""
     x = np.asarray(x)
     if np.iscomplexobj(x):
         raise ValueError(f"Complex data not supported: {name} has dtype {x.dtype}")
     try:
-        return x.astype(np.float64, copy=False)
+        return x.astype(np.float32 if x.dtype == np.float32 else np.float64, copy=False)
     except (TypeError, ValueError) as e:
         raise type(e)(f"{name} is not numeric (dtype {x.dtype}): {e}") from None
 
@@ -98,6 +135,7 @@ def as_series_set(X: Any, source: str = "X", min_length: int = 1) -> SeriesSet:
 
     X: a 3-D array (N, T, C), where a series ends before its trailing all-NaN steps; a 2-D
     array (N, T) of univariate series; or a list of (T_i, C) (or univariate (T_i,)) arrays.
+    float32 stays float32, other dtypes become float64 (standardised in float64 later).
     ValueError (TypeError for sparse input) names the series, step and channel at fault:
     wrong rank, no series, NaN inside a series, inf, channel counts that differ.
     """
@@ -157,6 +195,13 @@ def _build_encoder(model_config: dict[str, Any], n_channels: int,
     return encoder.eval()
 
 
+def _root_cause(error: BaseException) -> str:
+    """The innermost exception's message (Hydra wraps the error of a constructor)."""
+    while error.__cause__ is not None:
+        error = error.__cause__
+    return f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+
+
 class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     """Self-supervised TS-Rep encoder as a scikit-learn transformer: X -> (N, out_dim).
 
@@ -173,8 +218,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     "tloss"); `overrides` are further Hydra overrides ("model.bank.chunk_size=1024"),
     applied before the arguments; progress=False hides the training progress bar.
 
-    Fitted attributes: encoder_ (nn.Module on the CPU, eval mode), mean_/std_ (C,) training
-    statistics (None without standardisation), n_channels_in_, model_config_ (the resolved
+    Fitted attributes: encoder_ (nn.Module on the CPU, eval mode), mean_/std_ (C,) float64
+    training statistics (None without standardisation), n_channels_in_, model_config_ (the resolved
     model config), eval_batch_size_.
     """
 
@@ -227,10 +272,16 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
             value = getattr(self, name)
             if value is None:
                 continue
+            check_param(name, value)
             if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
                 raise ValueError(f"TSRep({name}=...) sets {key}, which model="
                                  f"{cfg.model.name} does not have")
             OmegaConf.update(cfg, key, _plain(value), merge=False)
+        low, high = cfg.model.get("sampler", {}).get("min_frac"), cfg.model.get(
+            "sampler", {}).get("max_frac")
+        if low is not None and high is not None and low > high:
+            raise ValueError(f"TSRep(min_frac={low}, max_frac={high}): min_frac must not "
+                             "exceed max_frac")
         if self.progress is False:
             cfg.callbacks.progress = None
         return cfg
@@ -238,6 +289,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     def fit(self, X: Any, y: Any = None) -> TSRep:
         """Train the encoder on the series of X (y is ignored: self-supervised)."""
         import lightning as L
+        from hydra.errors import InstantiationException
         from hydra.utils import instantiate
         from lightning.pytorch.callbacks import LearningRateMonitor
 
@@ -262,7 +314,11 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
                                   standardise=cfg.dataset.standardise, seed=cfg.seed,
                                   view_sampler=sampler)
             dm.setup("fit")
-            system = build_system(cfg, dm)
+            try:
+                system = build_system(cfg, dm)
+            except InstantiationException as e:  # a value no check above foresaw
+                raise ValueError(f"TSRep: cannot build model={cfg.model.name}: "
+                                 f"{_root_cause(e)}") from None
             # Scoring needs labels and a run folder, the lr monitor a logger: both are left out.
             callbacks = [cb for cb in (instantiate(c) for c in cfg.callbacks.values()
                                        if c is not None)
@@ -291,8 +347,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         if s.n_channels != self.n_channels_in_:
             raise ValueError(f"{s.source} has {s.n_channels} channels; this TSRep was fitted "
                              f"on {self.n_channels_in_}")
-        if self.mean_ is not None:
-            s = standardise(s, self.mean_, self.std_)
+        # float64 arithmetic, float32 result; unstandardised input is range-checked
+        s = standardise(s, self.mean_, self.std_) if self.mean_ is not None else to_float32(s)
         device = torch.device(device or "cpu")
         try:
             return encode_series(self.encoder_.to(device), s, batch_size or self.eval_batch_size_,
@@ -328,8 +384,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     def _set_fitted(self, state: dict[str, Any]) -> TSRep:
         self.encoder_ = _build_encoder(state["model_config"], state["n_channels"],
                                        state["encoder"])
-        self.mean_ = None if state["mean"] is None else state["mean"].numpy().astype(np.float32)
-        self.std_ = None if state["std"] is None else state["std"].numpy().astype(np.float32)
+        self.mean_ = None if state["mean"] is None else state["mean"].numpy().astype(np.float64)
+        self.std_ = None if state["std"] is None else state["std"].numpy().astype(np.float64)
         self.n_channels_in_ = int(state["n_channels"])
         self.model_config_ = state["model_config"]
         self.eval_batch_size_ = int(state["eval_batch_size"])
@@ -365,8 +421,10 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     @classmethod
     def load(cls, path: str | Path) -> TSRep:
         """A fitted TSRep from a file written by save()."""
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        if not isinstance(state, dict) or state.get("format") != SAVE_FORMAT:
+        from src.runs import read_checkpoint
+
+        state = read_checkpoint(path)
+        if state.get("format") != SAVE_FORMAT:
             raise ValueError(f"{path} is not a file written by TSRep.save")
         return cls(**state["params"])._set_fitted(state)
 
@@ -376,7 +434,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         standardisation statistics saved in the checkpoint, and as `overrides` the run's
         command-line overrides (so fit() retrains with the run's settings). The training data
         is not read."""
-        from src.runs import RunError, load_config
+        from src.runs import CheckpointError, RunError, load_config, read_checkpoint
 
         run_dir = Path(run_dir)
         cfg = load_config(run_dir)
@@ -385,7 +443,9 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
             raise RunError(f"{path} not found: the run did not finish a checkpoint")
         if cfg.model.get("encoder") is None:
             raise RunError(f"{run_dir} is a model={cfg.model.name} run: no trained encoder")
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = read_checkpoint(path)
+        if "state_dict" not in ckpt:
+            raise CheckpointError(f"{path} holds no state_dict: not a checkpoint of src.train")
         stats = ckpt.get("SeriesDataModule", {})
         mean, std = stats.get("mean"), stats.get("std")
         if cfg.dataset.standardise and mean is None:

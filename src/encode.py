@@ -20,6 +20,7 @@ and conf/dataset/npz.yaml.
 from __future__ import annotations
 
 import inspect
+import os
 import sys
 import time
 from pathlib import Path
@@ -87,9 +88,11 @@ def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
 
 
 def _files(folder: Path) -> list[Path]:
-    from src.data.custom import SUFFIXES
+    """The CSV/Parquet files under `folder` as dataset=folder finds them (links followed,
+    sorted by path; src.data.custom.data_files)."""
+    from src.data.custom import data_files
 
-    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in SUFFIXES)
+    return data_files(folder)
 
 
 def read_input(path: str | Path, n_channels: int, time_column: str | None = None,
@@ -97,7 +100,8 @@ def read_input(path: str | Path, n_channels: int, time_column: str | None = None
                progress: bool = False) -> SeriesSet:
     """The series of a CSV/Parquet folder or file, or of an .npz file, unlabelled.
 
-    Reads with src.data.custom's readers (read_table, read_npz); every series must have
+    Reads with src.data.custom's readers (read_table, read_npz): float64 from CSV/Parquet,
+    .npz as stored, so that TSRep.encode standardises in float64. Every series must have
     `n_channels` channels, else DataError naming the file.
     """
     from src.data.custom import SUFFIXES, read_table
@@ -122,10 +126,10 @@ def read_input(path: str | Path, n_channels: int, time_column: str | None = None
     files = _files(path) if path.is_dir() else [path]
     if not files:
         raise DataError(f"{path}: no {'/'.join(SUFFIXES)} files")
-    series, names, first = [], [], None
+    series, names, first, warned = [], [], None, set()
     for f in tqdm(files, desc="read", unit="file", disable=not progress or len(files) < 100,
                   dynamic_ncols=True, mininterval=0.5):
-        values, cols = read_table(f, time_column, columns)
+        values, cols = read_table(f, time_column, columns, warned)
         if len(cols) != n_channels:
             raise DataError(f"{f}: {len(cols)} channels (columns {cols}); the run's encoder was "
                             f"trained on {n_channels}")
@@ -197,9 +201,26 @@ def parse_args(argv: list[str]) -> dict[str, Any]:
     if missing:
         raise DataError(f"missing {', '.join(f'{k}=...' for k in missing)}\nusage: python -m "
                         "src.encode run_dir=<run> input=<file or folder> output=<out.npy|parquet>")
-    if Path(str(args["output"])).suffix not in OUTPUT_SUFFIXES:
-        raise DataError(f"output {args['output']}: use a {' or '.join(OUTPUT_SUFFIXES)} file")
+    check_output(Path(str(args["output"])).expanduser())
     return args
+
+
+def check_output(path: Path) -> None:
+    """DataError, before anything is read or encoded, when `path` cannot take the output: an
+    unknown suffix, an existing folder, or a parent that is a file or is not writable."""
+    if path.suffix not in OUTPUT_SUFFIXES:
+        raise DataError(f"output {path}: use a {' or '.join(OUTPUT_SUFFIXES)} file")
+    if path.is_dir():
+        raise DataError(f"output {path} is a folder; name a {' or '.join(OUTPUT_SUFFIXES)} file")
+    parent = path.absolute().parent
+    while not parent.exists():  # the folders that write_output will create
+        parent = parent.parent
+    if not parent.is_dir():
+        raise DataError(f"output {path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise DataError(f"output {path}: the folder {parent} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise DataError(f"output {path} exists and is not writable")
 
 
 def encode_run(args: dict[str, Any]) -> dict[str, Any]:

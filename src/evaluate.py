@@ -19,7 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.data.series import DataError, SeriesSet, Splits
 from src.evaluation.tasks import evaluate_predictor, evaluate_representations
-from src.io import merge_json_atomic
+from src.io import write_json_atomic
+from src.runs import RunError
 
 
 def represent(representer, s: SeriesSet, batch_size: int) -> np.ndarray:
@@ -44,32 +45,60 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     """
     from torch.utils.tensorboard import SummaryWriter
 
+    from src.sweep import BASE_KEYS, required_keys
+
     run_dir = Path(run_dir)
     train, test = splits.train, splits.test
-    if train.labels is None or test.labels is None:
-        raise DataError(f"{train.source}: downstream evaluation needs labelled train and test sets")
     metrics_path = run_dir / "metrics.json"
     previous = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     step = int(previous.get("steps") or 0)
     eval_cfg = cfg.dataset.eval
-    writer = SummaryWriter(log_dir=str(run_dir / "tb"))
-    try:
-        if not hasattr(representer, "transform") and hasattr(representer, "predict"):
-            metrics = evaluate_predictor(representer, train, test, eval_cfg, out_dir=run_dir,
-                                         writer=writer, step=step)
-        else:
-            batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
-            metrics = evaluate_representations(
-                represent(representer, train, batch), train.labels,
-                represent(representer, test, batch), test.labels, train.class_names,
-                eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
-                cluster_dim=cfg.model.get("cluster_dim"))
-        for key, value in metrics.items():
-            if value is not None and np.isfinite(value):
-                writer.add_scalar(key, value, step)
-    finally:
-        writer.close()
-    return merge_json_atomic(metrics_path, metrics)
+    skipped: dict[str, str] = {}
+    metrics: dict[str, Any] = {}
+    if train.labels is None or test.labels is None:
+        reason = "unlabelled data: the downstream tasks need labels"
+        skipped = dict.fromkeys(sorted(required_keys(cfg) - set(BASE_KEYS)), reason)
+        print(f"{train.source}: {reason}; skipped {', '.join(skipped) or 'nothing'}",
+              flush=True)
+    else:
+        writer = SummaryWriter(log_dir=str(run_dir / "tb"))
+        try:
+            if not hasattr(representer, "transform") and hasattr(representer, "predict"):
+                metrics = evaluate_predictor(representer, train, test, eval_cfg,
+                                             out_dir=run_dir, writer=writer, step=step)
+            else:
+                batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
+                metrics = evaluate_representations(
+                    represent(representer, train, batch), train.labels,
+                    represent(representer, test, batch), test.labels, train.class_names,
+                    eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
+                    cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped)
+            for key, value in metrics.items():
+                if value is not None and np.isfinite(value):
+                    writer.add_scalar(key, value, step)
+        finally:
+            writer.close()
+    return merge_metrics(metrics_path, metrics, skipped)
+
+
+def merge_metrics(path: Path, metrics: dict[str, Any], skipped: dict[str, str]
+                  ) -> dict[str, Any]:
+    """Merge scores into metrics.json (atomically): `metrics` replace earlier values, and
+    `skipped_metrics` maps every metric that could not be computed to its reason (a metric
+    scored now leaves it; a metric skipped now leaves the scores). Returns the result."""
+    current = json.loads(path.read_text()) if path.exists() else {}
+    reasons = {k: v for k, v in (current.get("skipped_metrics") or {}).items()
+               if k not in metrics}
+    reasons.update(skipped)
+    updates = {k: v for k, v in metrics.items() if v is not None}
+    reasons.update({k: "undefined" for k, v in metrics.items() if v is None})
+    current = {k: v for k, v in current.items() if k not in reasons}
+    current.update(updates)
+    current["skipped_metrics"] = dict(sorted(reasons.items()))
+    if not reasons:
+        current.pop("skipped_metrics")
+    write_json_atomic(path, current)
+    return current
 
 
 def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None,
@@ -113,7 +142,7 @@ def main(argv: list[str] | None = None) -> None:
     cfg = OmegaConf.merge(OmegaConf.load(config), args)
     try:
         metrics = evaluate_run(run_dir, cfg=cfg)
-    except DataError as e:
+    except (DataError, RunError) as e:
         raise SystemExit(f"error: {e}") from None
     print(json.dumps(metrics, indent=2, sort_keys=True))
 

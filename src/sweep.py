@@ -132,9 +132,9 @@ def required_keys(cfg: DictConfig) -> set[str]:
     train.py always scores) the keys of every task the dataset's eval config enables:
     cluster/* and cluster_test/* (not for a label predictor), anomaly/* when
     eval.nominal_class is set (not for a predictor), classify/acc when eval.classify,
-    classify/cv10_acc when eval.cv10 too. A key holding null (a metric that was undefined,
-    e.g. Silhouette of a single cluster) counts as present.
-    """
+    classify/cv10_acc when eval.cv10 too. A key listed in metrics.json's skipped_metrics (a
+    metric that could not be computed, e.g. Silhouette of a single cluster, with its reason)
+    or holding null (runs of older versions) counts as present (see `missing`)."""
     keys = set(BASE_KEYS)
     if not (cfg.eval.after_train or _is_featurizer(cfg)):
         return keys
@@ -170,7 +170,7 @@ def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
     cfg = cfg if cfg is not None else load_run_config(run_dir)
     if cfg is None:
         return ["no .hydra/config.yaml"]
-    absent = sorted(required_keys(cfg) - set(metrics))
+    absent = sorted(required_keys(cfg) - set(metrics) - set(metrics.get("skipped_metrics") or {}))
     if absent:
         return absent
     max_steps = int(cfg.trainer.get("max_steps", -1) or -1)

@@ -12,16 +12,19 @@ import hydra
 import lightning as L
 import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
 from src.callbacks.checkpoint import PeriodicCheckpoint, save_atomic
 from src.callbacks.clusterability import Clusterability
+from src.checks import check_config, check_data, resume_overrides
 from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
-from src.runs import RunError
+from src.run_folder import check_fresh, clear_run
+from src.runs import RunError, read_checkpoint
 from src.sweep import SweepError, check_job_source, skip_finished, with_length
 
 log = logging.getLogger(__name__)
@@ -71,6 +74,7 @@ def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     from src.evaluate import evaluate_after_train
 
     dm = build_datamodule(cfg)
+    check_data(cfg, dm.splits)
     featurizer = instantiate(cfg.model.featurizer)
     start = time.perf_counter()
     featurizer.fit(dm.train_set)
@@ -101,12 +105,32 @@ def environment() -> dict[str, str | None]:
     return env
 
 
+def _given_overrides() -> list[str] | None:
+    """The command line's overrides of this Hydra job (None outside a Hydra app)."""
+    if not HydraConfig.initialized():
+        return None
+    return list(HydraConfig.get().overrides.task)
+
+
 def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
     """The config this run trains with. A fresh run saves it as run_dir/run_config.yaml
     (and the package versions as run_dir/environment.json); `resume=true` reloads the config
-    from there, so only the run folder has to be named."""
+    from there, so only the run folder has to be named.
+
+    A fresh run into a folder holding a run is refused (RunError) unless `overwrite=true`,
+    which deletes that run's artefacts first. On resume, the overrides of the command line
+    that would change the saved run are refused (ConfigError) except checks.RESUME_ALLOWED
+    (a longer trainer.max_steps, threads, eval.after_train), which are applied and saved.
+    """
     path = run_dir / "run_config.yaml"
     if not cfg.get("resume"):
+        if cfg.get("overwrite"):
+            cleared = clear_run(run_dir)
+            if cleared:
+                print(f"overwrite=true: deleted {', '.join(cleared)} of the run in {run_dir}",
+                      flush=True)
+        check_fresh(run_dir, resume=False, overwrite=False)
+        check_config(cfg)
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(OmegaConf.to_container(cfg, resolve=False), path)
         write_json_atomic(run_dir / "environment.json", environment())
@@ -114,6 +138,23 @@ def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
     if not path.exists():
         raise RunError(f"resume=true, but {path} does not exist: nothing to resume in {run_dir}")
     saved = OmegaConf.load(path)
+    given = _given_overrides()
+    changes = resume_overrides(given, cfg, saved) if given is not None else {}
+    for key, value in changes.items():
+        OmegaConf.update(saved, key, value, merge=False)
+    if changes:
+        OmegaConf.save(saved, path)
+        hydra_dir = run_dir / ".hydra"
+        if (hydra_dir / "config.yaml").exists():
+            OmegaConf.save(saved, hydra_dir / "config.yaml")
+        if (hydra_dir / "overrides.yaml").exists():  # what TSRep.from_run retrains with
+            kept = [o for o in OmegaConf.load(hydra_dir / "overrides.yaml")
+                    if o.split("=", 1)[0].lstrip("+~") not in changes]
+            OmegaConf.save(OmegaConf.create(kept + [f"{k}={v}" for k, v in changes.items()]),
+                           hydra_dir / "overrides.yaml")
+        print(f"resume=true: {', '.join(f'{k}={v}' for k, v in changes.items())} "
+              f"(saved in {path})", flush=True)
+    check_config(saved)
     saved.resume = True
     saved.paths = cfg.paths
     return saved
@@ -123,7 +164,9 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """Train and score one run in run_dir; returns (and writes) its metrics.json object.
 
     `resume=true` continues the run in run_dir from checkpoints/last.ckpt and ends exactly as
-    an uninterrupted run with the same seed would.
+    an uninterrupted run with the same seed would. Every check (src.checks) is made before
+    the first step; the checkpoint is written before the final scoring, so a metric that
+    cannot be computed never costs the trained run.
     """
     run_dir = Path(run_dir)
     cfg = _run_config(cfg, run_dir)
@@ -133,17 +176,23 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if cfg.model.get("featurizer") is not None:
         return _fit_featurizer(cfg, run_dir)
     ckpt = run_dir / "checkpoints" / "last.ckpt"
-    if cfg.resume and not ckpt.exists():
-        raise RunError(f"resume=true, but {ckpt} does not exist: the run saved no checkpoint")
+    if cfg.resume:
+        if not ckpt.exists():
+            raise RunError(f"resume=true, but {ckpt} does not exist: the run saved no checkpoint")
+        read_checkpoint(ckpt)  # one line for a truncated, corrupt or unsafe file
     dm = build_datamodule(cfg)
+    for note in check_data(cfg, dm.splits):
+        print(note, flush=True)
     system = build_system(cfg, dm)
-    callbacks = {name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None}
+    # The checkpoint callback first: its on_train_end save precedes the final scoring.
+    callbacks = {"checkpoint": PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)}
+    callbacks.update({name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None})
     callbacks["timer"] = Timer(verbose=False)
-    callbacks["checkpoint"] = PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)
     logger = instantiate(cfg.logger, save_dir=str(run_dir))
     trainer: L.Trainer = instantiate(cfg.trainer, callbacks=list(callbacks.values()),
                                      logger=logger, default_root_dir=str(run_dir))
-    trainer.fit(system, datamodule=dm, ckpt_path=str(ckpt) if cfg.resume else None)
+    trainer.fit(system, datamodule=dm, ckpt_path=str(ckpt) if cfg.resume else None,
+                weights_only=True)
     save_atomic(trainer, ckpt)
     if not trainer.is_global_zero:
         return {}
@@ -154,6 +203,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     for c in callbacks.values():
         if isinstance(c, Clusterability):
             metrics.update(c.final)
+            if c.skipped:
+                metrics["skipped_metrics"] = dict(c.skipped)
     write_json_atomic(run_dir / "metrics.json", metrics)
     if cfg.eval.after_train:
         from src.evaluate import evaluate_run
@@ -166,8 +217,24 @@ def summary_line(run_dir: Path, metrics: dict[str, Any]) -> str:
     """One line: run folder and headline metrics."""
     keys = ["cluster/nmi", "cluster/silhouette", "cluster/dbi", "anomaly/auroc", "classify/acc"]
     parts = [f"{k} {metrics[k]:.3f}" for k in keys if isinstance(metrics.get(k), float)]
+    if metrics.get("skipped_metrics"):
+        parts.append(f"({len(metrics['skipped_metrics'])} metrics skipped: see metrics.json "
+                     "skipped_metrics)")
     return (f"run folder: {run_dir} | {metrics['steps']} steps in {metrics['train_time_s']:.0f} s"
             f" | " + " ".join(parts))
+
+
+def run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """train() as the command line runs it: a user error (bad data, config, run folder or
+    checkpoint; a non-finite loss) becomes SystemExit with one line, "error: ...". For
+    main() and for tests that drive the CLI in-process."""
+    run_dir = Path(run_dir)
+    try:
+        return train(cfg, run_dir)
+    except (DataError, RunError, SweepError) as e:
+        raise SystemExit(f"error: {e}") from None
+    except FloatingPointError as e:
+        raise SystemExit(f"error: {e} ({run_dir / 'checkpoints' / 'last.ckpt'})") from None
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
@@ -177,11 +244,14 @@ def main(cfg: DictConfig) -> None:
         return
     try:
         check_job_source(cfg)
-        metrics = train(cfg, run_dir)
-    except (DataError, RunError, SweepError) as e:
+    except SweepError as e:
         raise SystemExit(f"error: {e}") from None
-    except FloatingPointError as e:
-        raise SystemExit(f"error: {e} ({run_dir / 'checkpoints' / 'last.ckpt'})") from None
+    if HydraConfig.get().mode == RunMode.MULTIRUN and not cfg.get("resume"):
+        cleared = clear_run(run_dir)  # an unfinished job of an earlier launch: restart it
+        if cleared:
+            print(f"restarting the unfinished job in {run_dir} (deleted its "
+                  f"{', '.join(cleared)})", flush=True)
+    metrics = run(cfg, run_dir)
     if metrics:  # rank 0
         print(summary_line(run_dir, metrics))
 

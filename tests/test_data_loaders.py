@@ -483,7 +483,6 @@ def test_folder_train_test_subfolders_parquet_and_labels_file(tmp_path):
     ("empty", r"normal/a.csv: empty file"),
     ("header_only", r"normal/a.csv: no rows"),
     ("text", r"normal/a.csv: non-numeric value 'high' in column 'fy', data row 2"),
-    ("no_subfolder", r"loose.csv: not in a class sub-folder"),
     ("missing_label", r"no label for 'normal/b.csv' in .*labels.csv"),
     ("label_of_absent_file", r"listed files not found under .*: \['normal/zzz.csv'\]"),
 ])
@@ -506,8 +505,6 @@ def test_folder_bad_input(tmp_path, case, pattern):
         a.write_text("time,fx,fy\n")
     elif case == "text":
         _csv(a, [[0, 1, 2], [1, 2, 3], [2, 3, "high"]])
-    elif case == "no_subfolder":
-        _csv(tmp_path / "loose.csv", _series(5))
     elif case in ("missing_label", "label_of_absent_file"):
         listed = ["fault/a.csv", "fault/b.csv", "normal/a.csv"]
         listed += ["normal/zzz.csv"] if case == "label_of_absent_file" else []

@@ -48,16 +48,31 @@ def test_separated_clusters_give_nmi_one_and_better_silhouette_than_shuffled_lab
 
 
 def _check_clusterability(z, y, shuffled):
-    scores = clusterability(z, y, n_clusters=3, seed=0)
+    scores, skipped = clusterability(z, y, n_clusters=3, seed=0)
+    assert skipped == {} and set(scores) == {"nmi", "silhouette", "dbi"}
     assert scores["nmi"] == pytest.approx(1.0)
-    assert clusterability(z, shuffled, n_clusters=3, seed=0)["nmi"] < 0.2
+    assert clusterability(z, shuffled, n_clusters=3, seed=0)[0]["nmi"] < 0.2
     # The GMM recovers the true clusters, so its Silhouette is the true labels' one ...
     assert scores["silhouette"] == pytest.approx(silhouette_score(z, y))
     assert scores["silhouette"] > 0.9
     assert silhouette_score(z, shuffled) < 0.1
     # ... and beats structureless data of the same shape.
     noise = np.random.default_rng(2).normal(size=z.shape)
-    assert scores["silhouette"] > clusterability(noise, y, 3, seed=0)["silhouette"] + 0.5
+    assert scores["silhouette"] > clusterability(noise, y, 3, seed=0)[0]["silhouette"] + 0.5
+
+
+def test_undefined_clusterability_is_skipped_with_a_reason_never_nan_or_a_crash():
+    rng = np.random.default_rng(0)
+    # One series per class: the mixture puts each sample in its own cluster.
+    scores, skipped = clusterability(rng.normal(size=(3, 4)), np.arange(3), n_clusters=3, seed=0)
+    assert set(scores) == {"nmi"} and set(skipped) == {"silhouette", "dbi"}
+    assert "3 cluster(s)" in skipped["silhouette"] and "N - 1" in skipped["dbi"]
+    scores, skipped = clusterability(rng.normal(size=(2, 4)), np.arange(2), n_clusters=3, seed=0)
+    assert scores == {} and "2 samples for a mixture of 3" in skipped["nmi"]
+    bad = rng.normal(size=(9, 4))
+    bad[3, 1] = np.nan
+    scores, skipped = clusterability(bad, np.arange(9) % 3, n_clusters=3, seed=0)
+    assert scores == {} and "non-finite" in skipped["dbi"]
 
 
 # --- anomaly detection ---------------------------------------------------------------------

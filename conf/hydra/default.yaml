@@ -9,9 +9,14 @@ job:
     override_dirname:
       # seed groups runs of one configuration; paths and thread counts would only clutter
       # (a "/" in a value would even nest folders)
-      exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path, sweep_source_check]
+      exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path, sweep_source_check,
+                     overwrite]
 callbacks:
   # every multirun: counts finished (skipped) jobs and records src/ + conf/ for the jobs'
   # source check; the experiments add their `require` keys to it
   sweep:
     _target_: src.sweep.SweepCallback
+  # single runs: refuses a fresh run into a folder that holds a run (resume=true /
+  # overwrite=true), and keeps a resumed run's own .hydra/ files (src.run_folder)
+  run_folder:
+    _target_: src.run_folder.RunFolderGuard

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 
@@ -21,7 +22,8 @@ def save_atomic(trainer: L.Trainer, path: Path) -> None:
 
 class PeriodicCheckpoint(L.Callback):
     """Save encoder, optimiser, bank, step and callback states every `every_n_steps` steps
-    (0 disables; train.py always saves at the end).
+    (0 disables), and at the end of training, before any callback scores the run (train.py
+    lists this callback first), so scoring can never cost the trained weights.
 
     A save due on an epoch's last batch is made one batch later: Lightning resumes a
     checkpoint taken mid-epoch exactly (the batch order replays, see
@@ -33,6 +35,7 @@ class PeriodicCheckpoint(L.Callback):
         self.path = Path(path)
         self.every_n_steps = every_n_steps
         self._pending = False
+        self._ended = False
 
     def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs,
                            batch, batch_idx: int) -> None:
@@ -45,3 +48,24 @@ class PeriodicCheckpoint(L.Callback):
             return
         self._pending = False
         save_atomic(trainer, self.path)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._ended = True
+        save_atomic(trainer, self.path)
+
+    def on_save_checkpoint(self, trainer: L.Trainer, pl_module: L.LightningModule,
+                           checkpoint: dict[str, Any]) -> None:
+        """A run that reaches max_steps inside an epoch ends with Lightning counting that
+        epoch as completed; the final checkpoint stores it as the unfinished epoch it is, so
+        `resume=true trainer.max_steps=<more>` continues it exactly like a longer run."""
+        if not self._ended:
+            return
+        fit = checkpoint["loops"]["fit_loop"]
+        done = fit["epoch_loop.batch_progress"]["current"]["completed"]
+        epochs = fit["epoch_progress"]
+        if 0 < done < trainer.num_training_batches and \
+                epochs["current"]["completed"] == epochs["current"]["started"]:
+            for part in ("total", "current"):
+                epochs[part]["processed"] -= 1
+                epochs[part]["completed"] -= 1
+            checkpoint["epoch"] -= 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import lightning as L
+import numpy as np
 
 from src.callbacks.train_reps import train_representations
 from src.evaluation.cluster import clusterability
@@ -14,7 +15,8 @@ class Clusterability(L.Callback):
     """GMM clusterability (NMI, Silhouette, DBI) of the train representations every
     `every_n_epochs` epochs and at the end of training, logged as cluster/*.
 
-    `final` holds the end-of-training scores; `seconds` the time spent scoring (kept out of
+    `final` holds the end-of-training scores, `skipped` the reason for each metric that could
+    not be computed (src.evaluation.cluster); `seconds` the time spent scoring (kept out of
     the reported training time, and saved in checkpoints so a resumed run counts it too).
     Under DDP the train set is encoded by all ranks together and scored on rank 0.
     """
@@ -22,23 +24,28 @@ class Clusterability(L.Callback):
     def __init__(self, every_n_epochs: int, seed: int):
         self.every_n_epochs = every_n_epochs
         self.seed = seed
-        self.final: dict[str, float | None] = {}
+        self.final: dict[str, float] = {}
+        self.skipped: dict[str, str] = {}
         self.seconds = 0.0
 
-    def score(self, trainer: L.Trainer, pl_module: L.LightningModule) -> dict[str, float | None]:
+    def score(self, trainer: L.Trainer, pl_module: L.LightningModule
+              ) -> tuple[dict[str, float], dict[str, str]]:
+        """(cluster/* scores, {cluster/key: reason} for those that are undefined)."""
         start = time.perf_counter()
         train = trainer.datamodule.train_set
         if train.labels is None:
-            return {}
+            return {}, {}
         z = train_representations(trainer, pl_module)
         if not trainer.is_global_zero:
-            return {}
-        scores = clusterability(z, train.labels, train.n_classes, self.seed)
-        logged = {f"cluster/{k}": v for k, v in scores.items() if v is not None}
-        if trainer.logger is not None:
+            return {}, {}
+        # One component per class present in train (a class only in the test set has none).
+        n_clusters = len(np.unique(train.labels))
+        scores, skipped = clusterability(z, train.labels, n_clusters, self.seed)
+        logged = {f"cluster/{k}": v for k, v in scores.items()}
+        if trainer.logger is not None and logged:
             trainer.logger.log_metrics(logged, step=trainer.global_step)
         self.seconds += time.perf_counter() - start
-        return {f"cluster/{k}": v for k, v in scores.items()}
+        return logged, {f"cluster/{k}": v for k, v in skipped.items()}
 
     def state_dict(self) -> dict[str, float]:
         return {"seconds": self.seconds}
@@ -51,4 +58,4 @@ class Clusterability(L.Callback):
             self.score(trainer, pl_module)
 
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self.final = self.score(trainer, pl_module)
+        self.final, self.skipped = self.score(trainer, pl_module)

@@ -25,7 +25,7 @@ def load_aeon(name: str) -> Splits:
     for split in ("train", "test"):
         X, y = load(split=split)
         # aeon returns (N, C, T) for equal length, a list of (C, T_i) otherwise.
-        series = [np.asarray(x, dtype=np.float32).T for x in X]
+        series = [np.asarray(x).T for x in X]  # native dtype: standardised in float64
         labels, classes = encode_labels(y, f"aeon {name} {split}", classes)
         sets[split] = SeriesSet(series, labels, classes, source=f"aeon:{name}/{split}")
     return Splits(train=sets["train"], test=sets["test"])

@@ -68,15 +68,15 @@ def read_sensor_csv(path: Path, columns: list[str]) -> tuple[np.ndarray, np.ndar
 
 
 def fuse(streams: list[tuple[np.ndarray, np.ndarray]], rate: float) -> np.ndarray:
-    """(T, sum C) channels of all streams, linearly interpolated on a grid at `rate` Hz over
-    the span that every stream covers. T = 0 when the streams do not overlap."""
+    """(T, sum C) float64 channels of all streams, linearly interpolated on a grid at `rate`
+    Hz over the span that every stream covers. T = 0 when the streams do not overlap."""
     t0 = max(t[0] for t, _ in streams)
     t1 = min(t[-1] for t, _ in streams)
     if t1 < t0:
-        return np.zeros((0, sum(v.shape[1] for _, v in streams)), dtype=np.float32)
+        return np.zeros((0, sum(v.shape[1] for _, v in streams)), dtype=np.float64)
     grid = t0 + np.arange(int(np.floor((t1 - t0) * rate + 1e-9)) + 1) / rate
     cols = [np.interp(grid, t, v[:, c]) for t, v in streams for c in range(v.shape[1])]
-    return np.stack(cols, axis=1).astype(np.float32)
+    return np.stack(cols, axis=1)
 
 
 def load_borealtc(root: str | Path | None = None, classes: list[str] | None = None,

@@ -14,7 +14,7 @@ from torch.utils.data import DataLoader, Dataset
 from src.data.batch import SeriesBatch, pad_series
 from src.data.sampling_order import EpochBatches, step_generator
 from src.data.series import DataError, SeriesSet, Splits
-from src.data.standardise import channel_stats, standardise
+from src.data.standardise import channel_stats, standardise, to_float32
 
 
 class _Identity(Dataset):
@@ -39,7 +39,8 @@ def collate(series_set: SeriesSet, index: list[int]) -> SeriesBatch:
 
 
 class SeriesDataModule(L.LightningDataModule):
-    """Loads a dataset's splits, standardises each channel with train statistics, and serves
+    """Loads a dataset's splits, standardises each channel with train statistics (float64
+    mean/std (C,); the splits become float32, with standardise=False too), and serves
     shuffled training batches turned into views by `view_sampler(batch, generator, pool)`
     (if given; pool is the standardised train set, for samplers that draw from it).
 
@@ -72,6 +73,8 @@ class SeriesDataModule(L.LightningDataModule):
             self.mean, self.std = channel_stats(raw.train)
             raw = Splits(standardise(raw.train, self.mean, self.std),
                          standardise(raw.test, self.mean, self.std), raw.skipped)
+        else:  # float32 as standardise() returns; a value beyond its range is refused
+            raw = Splits(to_float32(raw.train), to_float32(raw.test), raw.skipped)
         self.splits = raw
         need = getattr(self.view_sampler, "min_length", 1)
         short = np.nonzero(raw.train.lengths < need)[0]
@@ -123,7 +126,8 @@ class SeriesDataModule(L.LightningDataModule):
                           collate_fn=self._train_collate)
 
     def state_dict(self) -> dict[str, Any]:
-        """The position in the batch order (global step) and the standardisation stats (C,)."""
+        """The position in the batch order (global step) and the standardisation stats (C,)
+        as float64 tensors (full precision: from_run and src.encode standardise with them)."""
         trainer = getattr(self, "trainer", None)
         return {"global_step": trainer.global_step if trainer is not None else 0,
                 "seed": self.seed,

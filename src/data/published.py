@@ -17,6 +17,7 @@ from src.data.series import (
     SeriesSet,
     Splits,
     encode_labels,
+    label_strings,
     strip_trailing_nan,
 )
 
@@ -47,7 +48,8 @@ def resolve_root(root: str | Path) -> Path:
 
 def read_npz(path: Path, missing_hint: str, data_key: str = "data",
              labels_key: str | None = "labels") -> tuple[list[np.ndarray], np.ndarray | None]:
-    """Series (trailing NaN steps removed) and labels as strings of one (N, T, C) .npz file.
+    """Series (trailing NaN steps removed, dtype as stored) and labels as strings (see
+    src.data.series.label_strings: a missing label is refused) of one (N, T, C) .npz file.
 
     A missing file raises MissingDataError naming it, followed by `missing_hint`; a corrupt
     file, a missing key or an array of the wrong rank raise DataError naming the file.
@@ -74,17 +76,9 @@ def read_npz(path: Path, missing_hint: str, data_key: str = "data",
         if labels.ndim != 1 or labels.shape[0] != data.shape[0]:
             raise DataError(f"{path}: {labels_key!r} has shape {labels.shape} "
                             f"for {data.shape[0]} series; expected ({data.shape[0]},)")
-        labels = _label_strings(labels)
+        labels = label_strings(labels, str(path), [f"{path.name}[{i}]" for i in range(len(labels))])
     series = [strip_trailing_nan(x) for x in data]
     return series, labels
-
-
-def _label_strings(labels: np.ndarray) -> np.ndarray:
-    """Labels as strings; integral floats (2.0) become "2"."""
-    if np.issubdtype(labels.dtype, np.floating) and np.all(np.isfinite(labels)) \
-            and np.all(labels == np.round(labels)):
-        labels = labels.astype(np.int64)
-    return labels.astype(str)
 
 
 def load_published(dataset: str, eval_split: str, root: str | Path | None = None,

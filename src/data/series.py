@@ -15,7 +15,10 @@ class DataError(ValueError):
 class SeriesSet:
     """N multivariate series of possibly different lengths, with optional labels.
 
-    series:      list of N float32 arrays, each (T_i, C), C the same for all, T_i >= 1.
+    series:      list of N arrays, each (T_i, C), C the same for all, T_i >= 1. float32
+                 input stays float32; every other numeric dtype (float64, float16, integers)
+                 is stored as float64, so that statistics and standardisation
+                 (src.data.standardise, which returns float32) see full precision.
     labels:      (N,) int64 class indices into `class_names`, or None when unlabelled.
     class_names: names of the classes, index = label value.
     source:      where the data came from (file or dataset name), used in error messages.
@@ -57,7 +60,8 @@ class SeriesSet:
                     f"{where} holds a non-finite value {s[t, c]} at step {t}, channel {c} "
                     "(trailing NaN padding is removed by the loaders; NaN inside a series is refused)"
                 )
-            checked.append(np.ascontiguousarray(s, dtype=np.float32))
+            checked.append(np.ascontiguousarray(
+                s, dtype=np.float32 if s.dtype == np.float32 else np.float64))
         self.series = checked
         if self.labels is not None:
             labels = np.asarray(self.labels)
@@ -114,14 +118,51 @@ class Splits:
             )
 
 
-def encode_labels(raw: np.ndarray | list, source: str, classes: list[str] | None = None
-                  ) -> tuple[np.ndarray, list[str]]:
-    """Map raw labels (strings or numbers) to int64 indices.
+def missing_labels(raw: np.ndarray) -> np.ndarray:
+    """(N,) bool, True where a label of `raw` (N,) is missing: NaN, None, pandas NA/NaT,
+    masked, or the text "nan" or "" (what a NaN or an empty cell becomes as a string)."""
+    data = np.ma.getdata(raw)
+    missing = np.ma.getmaskarray(raw) | np.isin(
+        np.char.lower(np.char.strip(data.astype(str))), ["nan", ""])
+    if data.dtype == object:
+        import pandas as pd
+
+        missing |= pd.isna(data)
+    return missing
+
+
+def label_strings(raw: np.ndarray | list, source: str, names: list[str] | None = None
+                  ) -> np.ndarray:
+    """(N,) labels as strings; integral floats (2.0) become "2".
+
+    A missing label (see missing_labels) raises DataError naming the first series without
+    one (by `names`, else its index) and how many lack one: it is never made a class.
+    """
+    raw = raw if np.ma.isMaskedArray(raw) else np.asarray(raw)
+    missing = missing_labels(raw)
+    if missing.any():
+        i = int(np.flatnonzero(missing)[0])
+        v = raw[i]
+        shown = "masked" if v is np.ma.masked else repr(str(v)) if isinstance(v, str) else str(v)
+        raise DataError(f"{source}: series {names[i] if names is not None else i} has no label "
+                        f"({shown}); {int(missing.sum())} of {raw.size} series lack a label: "
+                        "label every series, or set dataset.labels=null for unlabelled data")
+    raw = np.ma.getdata(raw)
+    if np.issubdtype(raw.dtype, np.floating) and np.all(np.isfinite(raw)) \
+            and np.all(raw == np.round(raw)):
+        raw = raw.astype(np.int64)
+    return raw.astype(str)
+
+
+def encode_labels(raw: np.ndarray | list, source: str, classes: list[str] | None = None,
+                  names: list[str] | None = None) -> tuple[np.ndarray, list[str]]:
+    """Map raw labels (N,) (strings or numbers) to int64 indices.
 
     classes: the class order to use (e.g. fixed by the train split); by default the sorted
-    unique values of `raw`. A value not in `classes` raises DataError naming it.
+    unique values of `raw`. A value not in `classes` raises DataError naming it; a missing
+    label raises DataError naming the first series (by `names`) without one.
     """
-    raw = np.asarray(raw).astype(str)
+    raw = label_strings(raw, source, names)
     if classes is None:
         uniq = np.unique(raw)
         try:  # numeric class names sort numerically ("2" before "10")

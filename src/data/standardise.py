@@ -1,4 +1,4 @@
-"""Per-channel standardisation with train statistics only."""
+"""Per-channel standardisation with train statistics only, computed in float64."""
 
 from __future__ import annotations
 
@@ -6,13 +6,17 @@ import warnings
 
 import numpy as np
 
-from src.data.series import SeriesSet
+from src.data.series import DataError, SeriesSet
+
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 def channel_stats(train: SeriesSet) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std (C,) of each channel over every valid step of every train series.
+    """float64 mean and std (C,) of each channel over every valid step of every train series.
 
-    A constant channel (std 0) gets std 1, with a warning naming it.
+    A constant channel (std 0) gets std 1, with a warning naming it. A channel whose std is
+    under 100 steps of its dtype's resolution at |mean| (std/|mean| < 100 eps: float64 holds
+    1e8 + N(0, 1) well, float32 does not) is warned about: its values are quantised.
     """
     allsteps = np.concatenate(train.series, axis=0).astype(np.float64)  # (sum T_i, C)
     mean, std = allsteps.mean(0), allsteps.std(0)
@@ -21,10 +25,35 @@ def channel_stats(train: SeriesSet) -> tuple[np.ndarray, np.ndarray]:
         warnings.warn(f"{train.source}: channels {const.tolist()} are constant in the train set; "
                       "they are centred but not scaled", stacklevel=2)
         std[const] = 1.0
-    return mean.astype(np.float32), std.astype(np.float32)
+    dtype = np.dtype(np.float32 if all(x.dtype == np.float32 for x in train.series)
+                     else np.float64)
+    coarse = np.nonzero(std < 100 * np.finfo(dtype).eps * np.abs(mean))[0]
+    if coarse.size:
+        c = int(coarse[0])
+        warnings.warn(f"{train.source}: channels {coarse.tolist()} vary by under 100 {dtype} "
+                      f"resolution steps around their mean (channel {c}: mean {mean[c]:.10g}, "
+                      f"std {std[c]:.3g}); their values are quantised: pass float64 data or "
+                      "subtract the offset", stacklevel=2)
+    return mean, std
+
+
+def to_float32(s: SeriesSet) -> SeriesSet:
+    """`s` with float32 series (T_i, C). A value beyond float32's finite range raises
+    DataError naming the series, step, channel and value (never a silent inf)."""
+    for i, x in enumerate(s.series):
+        big = np.abs(x) > FLOAT32_MAX
+        if big.any():
+            t, c = np.argwhere(big)[0]
+            raise DataError(f"{s.source}: series {s.name(i)} holds {x[t, c]:.6g} at step {t}, "
+                            f"channel {c}, beyond float32's range (+-{FLOAT32_MAX:.4g}); "
+                            "rescale that channel, or standardise it (dataset.standardise=true)")
+    return SeriesSet([x.astype(np.float32, copy=False) for x in s.series], s.labels,
+                     s.class_names, s.source, s.names)
 
 
 def standardise(s: SeriesSet, mean: np.ndarray, std: np.ndarray) -> SeriesSet:
-    """A copy of `s` with every channel mapped to (x - mean) / std."""
-    return SeriesSet([(x - mean) / std for x in s.series], s.labels, s.class_names,
-                     s.source, s.names)
+    """A copy of `s` with every channel mapped to (x - mean) / std (mean, std (C,)), computed
+    in float64 and cast to float32 (T_i, C) series (range-checked, see to_float32)."""
+    mean, std = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
+    return to_float32(SeriesSet([(x - mean) / std for x in s.series], s.labels, s.class_names,
+                                s.source, s.names))  # float32 x - float64 mean is float64

@@ -51,7 +51,7 @@ def parse_lp(path: Path) -> tuple[list[np.ndarray], list[str], list[int]]:
             raise DataError(f"{path}: sample {len(classes) - 1} ({classes[-1]!r}, line "
                             f"{starts[-1]}) has {len(rows)} rows; expected {STEPS}")
         if classes:
-            series.append(np.array(rows, dtype=np.float32))
+            series.append(np.array(rows, dtype=np.float64))
 
     with open(path, encoding="utf-8", errors="replace") as f:
         for number, line in enumerate(f, start=1):

@@ -38,7 +38,8 @@ def _enabled(eval_cfg: Mapping, key: str):
 def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
                              y_test: np.ndarray, class_names: list[str], eval_cfg: Mapping,
                              seed: int, out_dir: str | Path | None = None, writer=None,
-                             step: int = 0, cluster_dim: int | None = None) -> dict[str, float]:
+                             step: int = 0, cluster_dim: int | None = None,
+                             skipped: dict[str, str] | None = None) -> dict[str, float]:
     """Run clusterability (train and test), then anomaly detection and classification where
     eval_cfg enables them; return the flat metrics.
 
@@ -49,55 +50,83 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     cluster_dim: if set and z has more columns, clusterability runs on the first cluster_dim
     principal components (PCA fit on train, seeded) -- a full-covariance GMM on thousands of
     features (raw values, MiniRocket) is infeasible. The other tasks use z as it is.
+    skipped: filled with {metric key: reason} for every enabled metric that could not be
+    computed (too few samples, one test class, ...); such a metric is absent from the result,
+    never NaN. Train clusterability fits one component per class present in train, test
+    clusterability one per class of the dataset.
 
     BLAS and OpenMP run single-threaded here: the matrices are small (L x L covariances), and
     on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
     slower with 2 threads); one thread also makes the numbers independent of the machine.
     """
+    skipped = {} if skipped is None else skipped
     with threadpool_limits(limits=1):
         return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir,
-                         writer, step, cluster_dim)
+                         writer, step, cluster_dim, skipped)
 
 
 def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
-              step, cluster_dim) -> dict[str, float]:
+              step, cluster_dim, skipped) -> dict[str, float]:
     from src.evaluation.cluster import clusterability
 
     y_train, y_test = np.asarray(y_train), np.asarray(y_test)
     z_train, z_test = np.asarray(z_train), np.asarray(z_test)
     figures: dict[str, tuple[str, object]] = {}
     metrics: dict[str, float] = {}
-    n_clusters = len(class_names)
     c_train, c_test = _reduce(z_train, z_test, cluster_dim, seed)
-    for prefix, z, y in (("cluster", c_train, y_train), ("cluster_test", c_test, y_test)):
-        for key, value in clusterability(z, y, n_clusters=n_clusters, seed=seed).items():
-            metrics[f"{prefix}/{key}"] = None if value is None else float(value)
+    for prefix, z, y, n_clusters in (
+            ("cluster", c_train, y_train, len(np.unique(y_train))),
+            ("cluster_test", c_test, y_test, len(class_names))):
+        scores, undefined = clusterability(z, y, n_clusters=n_clusters, seed=seed)
+        metrics.update({f"{prefix}/{k}": v for k, v in scores.items()})
+        skipped.update({f"{prefix}/{k}": v for k, v in undefined.items()})
 
     nominal = _enabled(eval_cfg, "nominal_class")
     if nominal is not None:
         k = _class_index(class_names, nominal)
-        result = detect_anomalies(z_train, y_train, z_test, y_test, k)
-        metrics.update(result.metrics())
-        if out_dir is not None or writer is not None:
-            figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
-                result.fpr, result.tpr, result.auroc, result.fpr95,
-                title=f"Anomaly detection ROC (test), nominal class {class_names[k]}"))
+        try:
+            result = detect_anomalies(z_train, y_train, z_test, y_test, k)
+        except ValueError as e:  # DataError too: one nominal class in test, too few samples
+            _skip(skipped, ANOMALY_KEYS, e)
+        else:
+            metrics.update(result.metrics())
+            if out_dir is not None or writer is not None:
+                figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
+                    result.fpr, result.tpr, result.auroc, result.fpr95,
+                    title=f"Anomaly detection ROC (test), nominal class {class_names[k]}"))
 
     if _enabled(eval_cfg, "classify"):
-        result = classify(z_train, y_train, z_test, y_test, cv10=bool(_enabled(eval_cfg, "cv10")))
-        log.info("SVM: %s", result.info)
-        metrics.update(result.metrics())
-        if out_dir is not None or writer is not None:
-            figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
-                y_test, result.predicted, class_names))
+        cv10 = bool(_enabled(eval_cfg, "cv10"))
+        try:
+            result = classify(z_train, y_train, z_test, y_test, cv10=cv10)
+        except ValueError as e:  # e.g. fewer series than folds
+            _skip(skipped, ["classify/acc"] + (["classify/cv10_acc"] if cv10 else []), e)
+        else:
+            log.info("SVM: %s", result.info)
+            metrics.update(result.metrics())
+            if out_dir is not None or writer is not None:
+                figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
+                    y_test, result.predicted, class_names))
 
     if out_dir is not None or writer is not None:
-        figures["tsne"] = (TSNE_PNG, plots.tsne_figure(z_train, y_train, z_test, y_test,
-                                                       class_names, seed))
+        try:
+            figures["tsne"] = (TSNE_PNG, plots.tsne_figure(z_train, y_train, z_test, y_test,
+                                                           class_names, seed))
+        except ValueError as e:  # t-SNE needs more samples than its perplexity
+            log.warning("t-SNE plot skipped: %s", e)
         _emit(figures, out_dir, writer, step)
         if writer is not None:
             plots.log_embedding(writer, z_test, y_test, class_names, step=step)
     return metrics
+
+
+ANOMALY_KEYS = ("anomaly/f1", "anomaly/auroc", "anomaly/fpr95")
+
+
+def _skip(skipped: dict[str, str], keys, error: Exception) -> None:
+    reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+    log.warning("%s skipped: %s", ", ".join(keys), reason)
+    skipped.update(dict.fromkeys(keys, reason))
 
 
 def evaluate_predictor(predictor, train: SeriesSet, test: SeriesSet, eval_cfg: Mapping,
