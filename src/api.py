@@ -184,11 +184,35 @@ def as_series_set(X: Any, source: str = "X", min_length: int = 1) -> SeriesSet:
                                                               for i in range(len(series))])
 
 
+ENCODER_PACKAGE = "src.models."
+
+
+def _targets(node: Any) -> list[Any]:
+    """Every `_target_` value in a nested config of dicts and lists."""
+    if isinstance(node, dict):
+        found = [node["_target_"]] if "_target_" in node else []
+        return found + [t for k, v in node.items() if k != "_target_" for t in _targets(v)]
+    if isinstance(node, list):
+        return [t for v in node for t in _targets(v)]
+    return []
+
+
 def _build_encoder(model_config: dict[str, Any], n_channels: int,
                    state: dict[str, torch.Tensor] | None = None) -> nn.Module:
-    """The encoder of a (resolved) model config sized to n_channels, with weights `state`."""
+    """The encoder of a (resolved) model config sized to n_channels, with weights `state`.
+
+    Every `_target_` of the encoder config must name a class of src.models: a file read by
+    TSRep.load passes safe loading with plain strings, and Hydra would call any callable it
+    names (builtins.open, shutil.copyfile, ...)."""
     from hydra.utils import instantiate
 
+    from src.runs import CheckpointError
+
+    bad = [t for t in _targets(model_config.get("encoder"))
+           if not (isinstance(t, str) and t.startswith(ENCODER_PACKAGE))]
+    if bad or not isinstance(model_config.get("encoder"), dict):
+        raise CheckpointError(f"the saved encoder config names {bad[:3] or 'no encoder'}; only "
+                              f"classes of {ENCODER_PACKAGE.rstrip('.')} are built: refused")
     encoder = instantiate(model_config["encoder"])(in_channels=n_channels)
     if state is not None:
         encoder.load_state_dict(state)
@@ -293,9 +317,9 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         from hydra.utils import instantiate
         from lightning.pytorch.callbacks import LearningRateMonitor
 
+        from src.build import build_system
         from src.callbacks.clusterability import Clusterability
         from src.data.datamodule import SeriesDataModule
-        from src.train import build_system
 
         cfg = self.config()
         sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
@@ -340,7 +364,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         """Representations of X (as in fit, or a SeriesSet): (N, L) float32, or with
         per_timestep a list of N (T_i, L) arrays (for TS-Rep's causal encoder, step t
         represents the series cut at t)."""
-        from src.encode import encode_series
+        from src.represent import encode_series
 
         check_is_fitted(self)
         s = X if isinstance(X, SeriesSet) else as_series_set(X, "X")
@@ -421,12 +445,18 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     @classmethod
     def load(cls, path: str | Path) -> TSRep:
         """A fitted TSRep from a file written by save()."""
-        from src.runs import read_checkpoint
+        from src.runs import CheckpointError, read_checkpoint
 
         state = read_checkpoint(path)
         if state.get("format") != SAVE_FORMAT:
             raise ValueError(f"{path} is not a file written by TSRep.save")
-        return cls(**state["params"])._set_fitted(state)
+        try:
+            return cls(**state["params"])._set_fitted(state)
+        except CheckpointError as e:
+            raise CheckpointError(f"{path}: {e}") from None
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as e:
+            raise CheckpointError(f"{path} is an incomplete or damaged TSRep.save file "
+                                  f"({type(e).__name__}: {e})") from None
 
     @classmethod
     def from_run(cls, run_dir: str | Path, checkpoint: str = "last.ckpt") -> TSRep:

@@ -32,6 +32,24 @@ def _int(cfg: DictConfig, key: str, minimum: int, why: str, allow_none: bool = F
         raise ConfigError(f"{key}={value}: must be at least {minimum} ({why})")
 
 
+def _real(cfg: DictConfig, key: str, low: float, high: float | None, why: str,
+          open_low: bool = False) -> None:
+    """ConfigError unless the value at key (when the config has it) is a number in range."""
+    value = OmegaConf.select(cfg, key, default=None)
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}={value!r}: must be a number ({why})")
+    if (value <= low if open_low else value < low) or (high is not None and value > high):
+        bounds = f"{'(' if open_low else '['}{low}, {high if high is not None else 'inf'}]"
+        raise ConfigError(f"{key}={value}: must lie in {bounds} ({why})")
+
+
+# Encoder sizes that must be positive integers, where a model's encoder has them.
+ENCODER_SIZES = ("out_dim", "channels", "depth", "reduced_size", "kernel_size", "hidden_dim",
+                 "hidden_size")
+
+
 def trains(cfg: DictConfig) -> bool:
     """Whether the model is trained by Lightning (not a featurizer fitted in one pass)."""
     return cfg.model.get("featurizer") is None
@@ -49,6 +67,21 @@ def check_config(cfg: DictConfig) -> None:
          "negatives from the other series of a batch")
     _int(cfg, "trainer.max_steps", 1, "the number of optimisation steps")
     _int(cfg, "checkpoint.every_n_steps", 0, "0 saves only at the end")
+    _real(cfg, "model.optimizer.lr", 0, None, "the learning rate", open_low=True)
+    _real(cfg, "model.bank.p", 0, 1, "the probability of the nearest-neighbour positive")
+    _int(cfg, "model.bank.warmup_epochs", 0, "epochs before the NN positive", allow_none=True)
+    encoder = cfg.model.get("encoder") or {}
+    for size in ENCODER_SIZES:
+        if size in encoder:
+            _int(cfg, f"model.encoder.{size}", 1, "an encoder size")
+    sampler = cfg.model.get("sampler") or {}
+    for key in ("min_frac", "max_frac"):
+        _real(cfg, f"model.sampler.{key}", 0, 1, "a fraction of the shortest series",
+              open_low=True)
+    if sampler.get("min_frac") is not None and sampler.get("max_frac") is not None \
+            and sampler.min_frac > sampler.max_frac:
+        raise ConfigError(f"model.sampler.min_frac={sampler.min_frac} exceeds "
+                          f"model.sampler.max_frac={sampler.max_frac}")
 
 
 def check_data(cfg: DictConfig, splits: Splits) -> list[str]:

@@ -19,8 +19,6 @@ and conf/dataset/npz.yaml.
 
 from __future__ import annotations
 
-import inspect
-import os
 import sys
 import time
 from pathlib import Path
@@ -29,11 +27,10 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from torch import nn
 from tqdm.auto import tqdm
 
-from src.data.datamodule import collate
 from src.data.series import DataError, SeriesSet
+from src.io import check_output_path
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 OUTPUT_SUFFIXES = (".npy", ".parquet")
@@ -41,50 +38,6 @@ ARGS: dict[str, Any] = {"run_dir": None, "input": None, "output": None, "per_tim
                         "batch_size": None, "device": "auto", "progress": True, "threads": None,
                         "checkpoint": None}
 READ_ARGS = ("time_column", "columns", "data_key")  # defaults from the dataset configs
-
-
-@torch.no_grad()
-def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
-                  per_timestep: bool = False, progress: bool = False,
-                  device: torch.device | str | None = None) -> np.ndarray | list[np.ndarray]:
-    """Representations of every series of a (standardised) set, in the set's order.
-
-    Instance representations (N, L) float32, or with per_timestep a list of N (T_i, L)
-    arrays (for TS-Rep's causal encoder, step t represents the series cut at t). Batched shortest first, in eval mode without
-    gradients (the encoder's mode is restored); `progress` shows a bar over the series when
-    there is more than one batch.
-    Same numbers as src.represent.encode_set, which has no per-step output or bar.
-    """
-    was_training = encoder.training
-    encoder.eval()
-    if per_timestep and not hasattr(encoder, "per_timestep"):
-        raise ValueError(f"{type(encoder).__name__} has no per-step output (per_timestep)")
-    # CausalCNNEncoder.per_timestep(x) is causal; other encoders' take the lengths too.
-    step_takes_lengths = per_timestep and "lengths" in inspect.signature(
-        encoder.per_timestep).parameters
-    device = device or next(encoder.parameters()).device
-    lengths = series_set.lengths
-    order = np.argsort(lengths, kind="stable")
-    n = len(series_set)
-    out: Any = [None] * n if per_timestep else np.empty((n, encoder.out_dim), dtype=np.float32)
-    bar = tqdm(total=n, unit="series", desc="encode", disable=not progress or n <= batch_size,
-               dynamic_ncols=True, mininterval=0.5)
-    try:
-        for lo in range(0, n, batch_size):
-            idx = order[lo:lo + batch_size]
-            b = collate(series_set, idx.tolist()).to(device)
-            if per_timestep:
-                z = (encoder.per_timestep(b.x, b.lengths) if step_takes_lengths
-                     else encoder.per_timestep(b.x)).float().cpu().numpy()  # (B, T, L)
-                for j, i in enumerate(idx):
-                    out[i] = z[j, :lengths[i]]
-            else:
-                out[idx] = encoder(b.x, b.lengths).float().cpu().numpy()
-            bar.update(len(idx))
-    finally:
-        bar.close()
-        encoder.train(was_training)
-    return out
 
 
 def _files(folder: Path) -> list[Path]:
@@ -202,25 +155,27 @@ def parse_args(argv: list[str]) -> dict[str, Any]:
         raise DataError(f"missing {', '.join(f'{k}=...' for k in missing)}\nusage: python -m "
                         "src.encode run_dir=<run> input=<file or folder> output=<out.npy|parquet>")
     check_output(Path(str(args["output"])).expanduser())
+    bs = args["batch_size"]
+    if bs is not None and (isinstance(bs, bool) or not isinstance(bs, int) or bs < 1):
+        raise DataError(f"batch_size={bs!r}: must be a positive integer (series per batch)")
+    th = args["threads"]
+    if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
+        raise DataError(f"threads={th!r}: must be a positive integer")
+    if args["device"] not in ("auto", "cpu", "cuda") and not str(args["device"]).startswith(
+            "cuda:"):
+        raise DataError(f"device={args['device']!r}: choose auto, cpu or cuda")
+    if str(args["device"]).startswith("cuda") and not torch.cuda.is_available():
+        raise DataError(f"device={args['device']}: this machine has no CUDA device "
+                        "(device=auto picks the GPU when there is one)")
+    for key in ("per_timestep", "progress"):
+        if not isinstance(args[key], bool):
+            raise DataError(f"{key}={args[key]!r}: must be true or false")
     return args
 
 
 def check_output(path: Path) -> None:
-    """DataError, before anything is read or encoded, when `path` cannot take the output: an
-    unknown suffix, an existing folder, or a parent that is a file or is not writable."""
-    if path.suffix not in OUTPUT_SUFFIXES:
-        raise DataError(f"output {path}: use a {' or '.join(OUTPUT_SUFFIXES)} file")
-    if path.is_dir():
-        raise DataError(f"output {path} is a folder; name a {' or '.join(OUTPUT_SUFFIXES)} file")
-    parent = path.absolute().parent
-    while not parent.exists():  # the folders that write_output will create
-        parent = parent.parent
-    if not parent.is_dir():
-        raise DataError(f"output {path}: {parent} is a file, not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise DataError(f"output {path}: the folder {parent} is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise DataError(f"output {path} exists and is not writable")
+    """DataError, before anything is read or encoded, when `path` cannot take the output."""
+    check_output_path(path, OUTPUT_SUFFIXES)
 
 
 def encode_run(args: dict[str, Any]) -> dict[str, Any]:

@@ -170,6 +170,8 @@ def main(argv: list[str] | None = None) -> None:
     from omegaconf import OmegaConf
 
     from src.api import TSRep
+    from src.data.series import DataError
+    from src.io import check_output_path
     from src.runs import RunError
 
     args = OmegaConf.to_container(OmegaConf.from_dotlist(sys.argv[1:] if argv is None else argv))
@@ -181,6 +183,10 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(str(args["output"]))
     if out.suffix not in FORMATS:
         raise SystemExit(f"error: output {out}: use .pt (TorchScript) or .onnx")
+    try:
+        check_output_path(out, tuple(FORMATS))
+    except DataError as e:
+        raise SystemExit(f"error: {e}") from None
     try:
         model = TSRep.from_run(args["run_dir"], **({"checkpoint": args["checkpoint"]}
                                                     if "checkpoint" in args else {}))

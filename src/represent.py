@@ -1,32 +1,65 @@
-"""Encode whole sets of series with a trained encoder."""
+"""Encode whole sets of series with a trained encoder: the one encoding loop of the package."""
 
 from __future__ import annotations
+
+import inspect
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
+from tqdm.auto import tqdm
 
 from src.data.datamodule import collate
 from src.data.series import SeriesSet
 
 
 @torch.no_grad()
-def encode_set(encoder: nn.Module, series_set: SeriesSet, batch_size: int) -> np.ndarray:
-    """Instance representations (N, L) of every series, in the set's order.
+def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
+                  per_timestep: bool = False, progress: bool = False,
+                  device: torch.device | str | None = None) -> np.ndarray | list[np.ndarray]:
+    """Representations of every series of a (standardised) set, in the set's order.
 
-    Series are batched shortest first (less padding; the result does not depend on the
-    batching) in eval mode without gradients; the encoder's mode is restored afterwards.
+    Instance representations (N, L) float32, or with per_timestep a list of N (T_i, L)
+    arrays (for TS-Rep's causal encoder, step t represents the series cut at t). Batched
+    shortest first (less padding; the result does not depend on the batching), in eval mode
+    without gradients (the encoder's mode is restored); `progress` shows a bar over the
+    series when there is more than one batch. The one encoding loop of the package:
+    evaluation, src.encode, the API and the NN bank all use it.
     """
     was_training = encoder.training
     encoder.eval()
-    device = next(encoder.parameters()).device
-    order = np.argsort(series_set.lengths, kind="stable")
-    out = np.empty((len(series_set), encoder.out_dim), dtype=np.float32)
+    if per_timestep and not hasattr(encoder, "per_timestep"):
+        raise ValueError(f"{type(encoder).__name__} has no per-step output (per_timestep)")
+    # CausalCNNEncoder.per_timestep(x) is causal; other encoders' take the lengths too.
+    step_takes_lengths = per_timestep and "lengths" in inspect.signature(
+        encoder.per_timestep).parameters
+    device = device or next(encoder.parameters()).device
+    lengths = series_set.lengths
+    order = np.argsort(lengths, kind="stable")
+    n = len(series_set)
+    out: Any = [None] * n if per_timestep else np.empty((n, encoder.out_dim), dtype=np.float32)
+    bar = tqdm(total=n, unit="series", desc="encode", disable=not progress or n <= batch_size,
+               dynamic_ncols=True, mininterval=0.5)
     try:
-        for lo in range(0, len(order), batch_size):
+        for lo in range(0, n, batch_size):
             idx = order[lo:lo + batch_size]
             b = collate(series_set, idx.tolist()).to(device)
-            out[idx] = encoder(b.x, b.lengths).float().cpu().numpy()
+            if per_timestep:
+                z = (encoder.per_timestep(b.x, b.lengths) if step_takes_lengths
+                     else encoder.per_timestep(b.x)).float().cpu().numpy()  # (B, T, L)
+                for j, i in enumerate(idx):
+                    out[i] = z[j, :lengths[i]]
+            else:
+                out[idx] = encoder(b.x, b.lengths).float().cpu().numpy()
+            bar.update(len(idx))
     finally:
+        bar.close()
         encoder.train(was_training)
     return out
+
+
+def encode_set(encoder: nn.Module, series_set: SeriesSet, batch_size: int) -> np.ndarray:
+    """Instance representations (N, L) float32 of every series, in the set's order
+    (encode_series without per-step output or progress bar)."""
+    return encode_series(encoder, series_set, batch_size)

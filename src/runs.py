@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 import warnings
 import zipfile
@@ -12,6 +13,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from src.build import build_datamodule, build_system
 from src.data.datamodule import SeriesDataModule
 
 
@@ -55,19 +57,48 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     return state
 
 
+RUN_CONFIG = "run_config.yaml"  # written by src.train into every run folder (and on resume)
+HYDRA_CONFIG = Path(".hydra") / "config.yaml"  # written by Hydra for runs of the CLI
+
+
+def config_path(run_dir: str | Path) -> Path:
+    """The config file of a run: run_config.yaml (what the run trains with, kept up to date
+    on resume), else Hydra's .hydra/config.yaml (folders of older versions)."""
+    run_dir = Path(run_dir)
+    return run_dir / RUN_CONFIG if (run_dir / RUN_CONFIG).is_file() else run_dir / HYDRA_CONFIG
+
+
 def load_config(run_dir: str | Path) -> DictConfig:
-    """The resolved config that Hydra saved in <run_dir>/.hydra/config.yaml."""
-    path = Path(run_dir) / ".hydra" / "config.yaml"
+    """The config a run was trained with (see config_path)."""
+    path = config_path(run_dir)
     if not path.exists():
         raise RunError(f"{path} not found: is {run_dir} a run folder of src.train?")
-    return OmegaConf.load(path)
+    try:
+        return OmegaConf.load(path)
+    except Exception as e:  # YAML and OmegaConf raise several types
+        raise RunError(f"{path} is not a readable config ({type(e).__name__}: "
+                       f"{str(e).splitlines()[0] if str(e) else ''})") from None
+
+
+def read_metrics(path: str | Path) -> dict[str, Any]:
+    """A run's metrics.json ({} when absent); RunError naming the file when it is not a
+    JSON object (a truncated file is never silently replaced)."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise RunError(f"{path} is not valid JSON ({e}); move it away to score the run "
+                       "anew") from None
+    if not isinstance(metrics, dict):
+        raise RunError(f"{path} holds a {type(metrics).__name__}, not a JSON object")
+    return metrics
 
 
 def load_run(run_dir: str | Path) -> tuple[DictConfig, L.LightningModule, SeriesDataModule]:
     """(config, system with the weights of checkpoints/last.ckpt in eval mode, datamodule
     with its splits standardised as in training)."""
-    from src.train import build_datamodule, build_system
-
     cfg = load_config(run_dir)
     ckpt_path = Path(run_dir) / "checkpoints" / "last.ckpt"
     if not ckpt_path.exists():

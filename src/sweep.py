@@ -1,5 +1,5 @@
 """Sweeps: which runs are finished, skipping them when a sweep is rerun, the job list of a
-multirun, and the fixed-length transform of the length ablation.
+multirun, and the source guard of a multirun's jobs.
 
 Resume: rerun the same multirun into the same folder (`hydra.sweep.dir=<folder>`); train.py's
 main() asks `skip_finished` before training, so every job whose metrics.json is complete
@@ -9,31 +9,26 @@ Dry run: `python -m src.sweep experiment=ablation dataset=wmr [hydra.sweep.dir=<
 lists the jobs of that multirun, their folders, and which are finished.
 
 train.py hooks (the import also silences Hydra's schema warning for hydra/launcher=joblib):
-    from src.sweep import skip_finished, with_length
+    from src.sweep import check_job_source, skip_finished
     # main(), after run_dir = ...:
     if skip_finished(cfg, run_dir):
         return
-    # build_datamodule(): dataset.length (fixed-length ablation)
-    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
 """
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import sys
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from src.data.series import SeriesSet, Splits
+from src.runs import config_path
 
 # conf/hydra/launcher/joblib.yaml shares its name with the plugin's schema on purpose (Hydra
 # then validates its keys); Hydra warns about that on every use.
@@ -151,8 +146,8 @@ def required_keys(cfg: DictConfig) -> set[str]:
 
 
 def load_run_config(run_dir: str | Path) -> DictConfig | None:
-    """The config a run folder was made with (.hydra/config.yaml), or None."""
-    path = Path(run_dir) / ".hydra" / "config.yaml"
+    """The config a run folder was made with (src.runs.config_path), or None."""
+    path = config_path(run_dir)
     return OmegaConf.load(path) if path.exists() else None
 
 
@@ -169,7 +164,7 @@ def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
         return ["metrics.json is not valid JSON"]
     cfg = cfg if cfg is not None else load_run_config(run_dir)
     if cfg is None:
-        return ["no .hydra/config.yaml"]
+        return [f"no {config_path(run_dir).name}"]
     absent = sorted(required_keys(cfg) - set(metrics) - set(metrics.get("skipped_metrics") or {}))
     if absent:
         return absent
@@ -283,54 +278,6 @@ class SweepCallback(Callback):
               f"before), {new} finished now, {len(open_jobs)} not finished", flush=True)
         for j in open_jobs:
             print(f"  not finished ({', '.join(missing(j.run_dir, j.cfg))}): {j.run_dir}")
-
-
-LENGTH_MODES = ("native", "pad", "resample")
-
-
-def fixed_length(splits: Splits, mode: str | None) -> Splits:
-    """The splits with every series brought to one length T, the longest series of train and
-    test, for the fixed-length ablation (conf/ablation/fixed_length.yaml).
-
-    mode "native" (or None): unchanged. "pad": right-pad with each channel's train mean (zero
-    after standardisation, the paper's zero-padding); the padded steps count as data.
-    "resample": linear interpolation to T steps (the paper's Manipulation).
-    """
-    if mode in (None, "native"):
-        return splits
-    if mode not in LENGTH_MODES:
-        raise ValueError(f"dataset.length={mode!r}; choose one of {LENGTH_MODES}")
-    from src.data.standardise import channel_stats
-    from src.models.featurizers import resample
-
-    length = int(max(splits.train.lengths.max(), splits.test.lengths.max()))
-    fill = channel_stats(splits.train)[0]
-
-    def one(x: np.ndarray) -> np.ndarray:
-        if mode == "resample":
-            return resample(x, length)
-        pad = np.broadcast_to(fill, (length - x.shape[0], x.shape[1]))
-        return np.concatenate([x, pad.astype(x.dtype)], axis=0)
-
-    def convert(s: SeriesSet) -> SeriesSet:
-        return SeriesSet([one(x) for x in s.series], s.labels, s.class_names,
-                         f"{s.source} ({mode} to {length})", s.names)
-
-    return Splits(convert(splits.train), convert(splits.test), splits.skipped)
-
-
-def _load_fixed(loader: Callable[[], Splits], mode: str) -> Splits:
-    return fixed_length(loader(), mode)
-
-
-def with_length(loader: Callable[[], Splits], mode: str | None) -> Callable[[], Splits]:
-    """The dataset loader, its splits brought to one length by `mode` (dataset.length; see
-    fixed_length). For train.py's build_datamodule."""
-    if mode in (None, "native"):
-        return loader
-    if mode not in LENGTH_MODES:
-        raise ValueError(f"dataset.length={mode!r}; choose one of {LENGTH_MODES}")
-    return functools.partial(_load_fixed, loader, mode)
 
 
 def plan(overrides: list[str], config_dir: str | Path | None = None) -> list[Job]:

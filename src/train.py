@@ -17,6 +17,7 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
+from src.build import build_datamodule, build_system
 from src.callbacks.checkpoint import PeriodicCheckpoint, save_atomic
 from src.callbacks.clusterability import Clusterability
 from src.checks import check_config, check_data, resume_overrides
@@ -25,7 +26,8 @@ from src.data.series import DataError
 from src.io import write_json_atomic
 from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
-from src.sweep import SweepError, check_job_source, skip_finished, with_length
+from src.scoring import evaluate_after_train, evaluate_run
+from src.sweep import SweepError, check_job_source, skip_finished
 
 log = logging.getLogger(__name__)
 
@@ -35,27 +37,6 @@ warnings.filterwarnings("ignore", message=".*LeafSpec.*")
 warnings.filterwarnings("ignore", message=".*smaller than the logging interval.*")
 for _name in ("lightning.pytorch", "lightning.fabric", "lightning"):
     logging.getLogger(_name).setLevel(logging.WARNING)
-
-
-def build_datamodule(cfg: DictConfig) -> SeriesDataModule:
-    """The dataset's DataModule with the model's view sampler; setup() already run."""
-    sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
-    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
-    dm = SeriesDataModule(loader=loader,
-                          batch_size=cfg.dataset.batch_size,
-                          eval_batch_size=cfg.dataset.eval_batch_size,
-                          standardise=cfg.dataset.standardise, seed=cfg.seed,
-                          view_sampler=sampler)
-    dm.setup("fit")
-    return dm
-
-
-def build_system(cfg: DictConfig, dm: SeriesDataModule) -> L.LightningModule:
-    """The model's LightningModule, its encoder sized to the data."""
-    encoder = instantiate(cfg.model.encoder)(in_channels=dm.n_channels)
-    return instantiate(cfg.model.system)(
-        encoder=encoder, loss=instantiate(cfg.model.loss),
-        optimizer=instantiate(cfg.model.optimizer), n_train=len(dm.train_set), seed=cfg.seed)
 
 
 def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int,
@@ -71,8 +52,6 @@ def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int
 
 def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """A reference row without representation learning (raw, MiniRocket, DTW-1NN)."""
-    from src.evaluate import evaluate_after_train
-
     dm = build_datamodule(cfg)
     check_data(cfg, dm.splits)
     featurizer = instantiate(cfg.model.featurizer)
@@ -207,8 +186,6 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                 metrics["skipped_metrics"] = dict(c.skipped)
     write_json_atomic(run_dir / "metrics.json", metrics)
     if cfg.eval.after_train:
-        from src.evaluate import evaluate_run
-
         metrics = evaluate_run(run_dir, cfg=cfg, system=system, datamodule=dm)
     return metrics
 

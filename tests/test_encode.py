@@ -13,8 +13,8 @@ import torch
 
 from src.data.series import SeriesSet
 from src.data.standardise import standardise
-from src.encode import encode_series, main
-from src.represent import encode_set
+from src.encode import main
+from src.represent import encode_series, encode_set
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -21,6 +21,7 @@ from omegaconf import OmegaConf
 
 import src.train
 from src import paper_numbers, sweep
+from src.data import transforms
 from src.data.series import SeriesSet, Splits
 from src.report import report
 from tests.conftest import CONF
@@ -218,17 +219,17 @@ def test_fixed_length_pads_with_the_train_mean_or_resamples():
     test = SeriesSet([rng.normal(size=(6, 2)).astype(np.float32)], np.array([0]), ["a", "b"],
                      "test")
     splits = Splits(train, test)
-    assert sweep.fixed_length(splits, "native") is splits
-    padded = sweep.fixed_length(splits, "pad")
+    assert transforms.fixed_length(splits, "native") is splits
+    padded = transforms.fixed_length(splits, "pad")
     assert set(padded.train.lengths) == set(padded.test.lengths) == {6}
     mean = np.concatenate(train.series).mean(0)
     np.testing.assert_allclose(padded.train.series[0][3:], np.tile(mean, (3, 1)), rtol=1e-6)
     np.testing.assert_array_equal(padded.train.series[0][:3], train.series[0])
-    resampled = sweep.fixed_length(splits, "resample")
+    resampled = transforms.fixed_length(splits, "resample")
     assert set(resampled.train.lengths) == {6}
     np.testing.assert_allclose(resampled.train.series[1][[0, -1]], train.series[1][[0, -1]])
     with pytest.raises(ValueError, match="dataset.length"):
-        sweep.with_length(lambda: splits, "crop")
+        transforms.with_length(lambda: splits, "crop")
 
 
 # --- the report of a constructed folder ----------------------------------------------------

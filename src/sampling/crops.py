@@ -11,8 +11,7 @@ from torch import Tensor
 
 from src.data.batch import SeriesBatch
 from src.data.series import SeriesSet
-from src.sampling.tsrep import _randint
-from src.sampling.views import gather_crops
+from src.sampling.views import gather_crops, randint
 
 
 @dataclass
@@ -68,12 +67,12 @@ class TS2VecCropSampler:
         lengths = batch.lengths
         zero = torch.zeros_like(lengths)
         m = int(lengths.min())
-        overlap = int(_randint(min(2, m), m, generator))
-        left = _randint(zero, lengths - overlap, generator)
+        overlap = int(randint(min(2, m), m, generator))
+        left = randint(zero, lengths - overlap, generator)
         right = left + overlap
-        e_left = _randint(zero, left, generator)
-        e_right = _randint(right, lengths, generator)
-        shift = _randint(-e_left, lengths - e_right, generator)
+        e_left = randint(zero, left, generator)
+        e_right = randint(right, lengths, generator)
+        shift = randint(-e_left, lengths - e_right, generator)
         start1, len1 = shift + e_left, right - e_left
         start2, len2 = shift + left, e_right - left
         rows = torch.arange(len(batch))

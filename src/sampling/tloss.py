@@ -27,8 +27,7 @@ from torch import Tensor
 
 from src.data.batch import SeriesBatch
 from src.data.series import SeriesSet
-from src.sampling.tsrep import _randint
-from src.sampling.views import TripletViews, gather_crops
+from src.sampling.views import TripletViews, gather_crops, randint
 
 
 def inside_anchor(lengths: Tensor, l_pos: int, generator: torch.Generator
@@ -41,8 +40,8 @@ def inside_anchor(lengths: Tensor, l_pos: int, generator: torch.Generator
     u = torch.rand((), generator=generator)
     room = lengths - l_pos + 1  # anchor lengths l_pos .. t_i
     anc_len = l_pos + (u * room.to(u.dtype)).long().clamp(max=room - 1)
-    anc_start = _randint(torch.zeros_like(lengths), lengths - anc_len, generator)
-    pos_start = anc_start + _randint(torch.zeros_like(lengths), anc_len - l_pos, generator)
+    anc_start = randint(torch.zeros_like(lengths), lengths - anc_len, generator)
+    pos_start = anc_start + randint(torch.zeros_like(lengths), anc_len - l_pos, generator)
     return anc_start, anc_len, pos_start
 
 
@@ -58,7 +57,7 @@ def train_negatives(pool: SeriesSet, n: int, length: int, generator: torch.Gener
     if not eligible.any():
         raise ValueError(f"no train series has {length} steps for a negative")
     source = torch.multinomial(eligible, n, replacement=True, generator=generator)
-    start = _randint(torch.zeros(n, dtype=torch.long), lengths[source] - length, generator)
+    start = randint(torch.zeros(n, dtype=torch.long), lengths[source] - length, generator)
     crops = np.stack([pool.series[s][b:b + length]
                       for s, b in zip(source.tolist(), start.tolist(), strict=True)])
     return torch.from_numpy(crops), source, start
@@ -99,7 +98,7 @@ class TLossSampler:
     def __call__(self, batch: SeriesBatch, generator: torch.Generator,
                  pool: SeriesSet | None = None) -> TripletViews:
         lengths = batch.lengths
-        l_pos = int(_randint(1, int(lengths.min()), generator))
+        l_pos = int(randint(1, int(lengths.min()), generator))
         anc_start, anc_len, pos_start = inside_anchor(lengths, l_pos, generator)
         return with_train_negatives(batch, torch.cat([anc_start, pos_start]),
                                     torch.cat([anc_len, torch.full_like(lengths, l_pos)]),

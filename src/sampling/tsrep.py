@@ -4,20 +4,11 @@ positive covering each series; negatives cropped from the other series of the ba
 from __future__ import annotations
 
 import torch
-from torch import Tensor
 
 from src.data.batch import SeriesBatch
 from src.data.series import SeriesSet
-from src.sampling.views import TripletViews, gather_crops
-
-
-def _randint(low: Tensor | int, high: Tensor | int, generator: torch.Generator,
-             size: tuple[int, ...] = ()) -> Tensor:
-    """Uniform integers in [low, high] inclusive (elementwise for tensors)."""
-    low = torch.as_tensor(low)
-    high = torch.as_tensor(high)
-    u = torch.rand(size or low.shape, generator=generator)
-    return low + (u * (high - low + 1).to(u.dtype)).long().clamp(max=high - low)
+from src.sampling.tloss import inside_anchor, with_train_negatives
+from src.sampling.views import TripletViews, gather_crops, randint
 
 
 class TSRepSampler:
@@ -70,24 +61,20 @@ class TSRepSampler:
         if shortest < self.min_length:
             raise ValueError(f"series of length {shortest} in the batch; TS-Rep needs >= 2")
         if self.positive == "adjacent":
-            l_pos = int(_randint(*self.positive_length_range(shortest), generator))
+            l_pos = int(randint(*self.positive_length_range(shortest), generator))
             anchor_first = torch.rand(b, generator=generator) < 0.5
             l_anc = lengths - l_pos
             anc_start = torch.where(anchor_first, 0, l_pos)
             pos_start = torch.where(anchor_first, l_anc, 0)
         else:
-            from src.sampling.tloss import inside_anchor  # not at the top: tloss imports us
-
-            l_pos = int(_randint(1, shortest, generator))
+            l_pos = int(randint(1, shortest, generator))
             anc_start, l_anc, pos_start = inside_anchor(lengths, l_pos, generator)
         rows = torch.arange(b)
         if self.negatives == "train":
-            from src.sampling.tloss import with_train_negatives
-
             return with_train_negatives(batch, torch.cat([anc_start, pos_start]),
                                         torch.cat([l_anc, torch.full((b,), l_pos)]),
                                         pool, self.n_negatives, generator)
-        neg_start = _randint(torch.zeros(b, dtype=torch.long), lengths - l_pos, generator)
+        neg_start = randint(torch.zeros(b, dtype=torch.long), lengths - l_pos, generator)
         source = torch.cat([rows, rows, rows])
         start = torch.cat([anc_start, pos_start, neg_start])
         length = torch.cat([l_anc, torch.full((2 * b,), l_pos)])

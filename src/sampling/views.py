@@ -52,3 +52,12 @@ class TripletViews:
         if self.per_anchor:
             z_n = z_n.reshape(b, -1, z.shape[-1])
         return z[:b], z[b: 2 * b], z_n
+
+
+def randint(low: Tensor | int, high: Tensor | int, generator: torch.Generator,
+             size: tuple[int, ...] = ()) -> Tensor:
+    """Uniform integers in [low, high] inclusive (elementwise for tensors)."""
+    low = torch.as_tensor(low)
+    high = torch.as_tensor(high)
+    u = torch.rand(size or low.shape, generator=generator)
+    return low + (u * (high - low + 1).to(u.dtype)).long().clamp(max=high - low)

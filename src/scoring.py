@@ -1,0 +1,125 @@
+"""Score runs on the downstream tasks their dataset config enables (the library side of
+`python -m src.evaluate` and of the end of `python -m src.train`).
+
+Encodes a run's train and test sets, runs clusterability (train and test), anomaly detection
+and classification (src/evaluation/tasks.py), writes tsne.png / anomaly_roc.png /
+confusion_matrix.png into the run folder, and merges the metrics into <run>/metrics.json
+(atomically, with `skipped_metrics` for what could not be computed) and <run>/tb (scalars,
+figures, the embedding projector).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+
+from src.build import build_datamodule
+from src.data.series import SeriesSet, Splits
+from src.evaluation.tasks import evaluate_predictor, evaluate_representations
+from src.io import write_json_atomic
+from src.represent import encode_set
+from src.runs import load_config, load_run, read_metrics
+from src.sweep import BASE_KEYS, required_keys
+
+
+def represent(representer, s: SeriesSet, batch_size: int) -> np.ndarray:
+    """(N, L) representations of s: a featurizer's transform, else the encoder of a system
+    (or an encoder itself) through src.represent.encode_set."""
+    if hasattr(representer, "transform"):
+        return np.asarray(representer.transform(s))
+    return encode_set(getattr(representer, "encoder", representer), s, batch_size)
+
+
+def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: str | Path
+                         ) -> dict[str, Any]:
+    """Score one run and merge the results into run_dir; return the merged metrics.json object.
+
+    representer: a trained system (with `.encoder`), an encoder, a fitted featurizer with
+    `transform`, or a fitted predictor with only `predict` (DTWKNN: classification only).
+    splits: the datamodule's (standardised) splits. `model.cluster_dim`, if set, is passed to
+    evaluate_representations (PCA before clusterability). The TensorBoard step is metrics.json's
+    "steps" when present, else 0.
+    """
+    from torch.utils.tensorboard import SummaryWriter
+
+    run_dir = Path(run_dir)
+    train, test = splits.train, splits.test
+    metrics_path = run_dir / "metrics.json"
+    previous = read_metrics(metrics_path)  # before the work: a corrupt file fails at once
+    step = int(previous.get("steps") or 0)
+    eval_cfg = cfg.dataset.eval
+    skipped: dict[str, str] = {}
+    metrics: dict[str, Any] = {}
+    if train.labels is None or test.labels is None:
+        reason = "unlabelled data: the downstream tasks need labels"
+        skipped = dict.fromkeys(sorted(required_keys(cfg) - set(BASE_KEYS)), reason)
+        print(f"{train.source}: {reason}; skipped {', '.join(skipped) or 'nothing'}",
+              flush=True)
+    else:
+        writer = SummaryWriter(log_dir=str(run_dir / "tb"))
+        try:
+            if not hasattr(representer, "transform") and hasattr(representer, "predict"):
+                metrics = evaluate_predictor(representer, train, test, eval_cfg,
+                                             out_dir=run_dir, writer=writer, step=step)
+            else:
+                batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
+                metrics = evaluate_representations(
+                    represent(representer, train, batch), train.labels,
+                    represent(representer, test, batch), test.labels, train.class_names,
+                    eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
+                    cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped)
+            for key, value in metrics.items():
+                if value is not None and np.isfinite(value):
+                    writer.add_scalar(key, value, step)
+        finally:
+            writer.close()
+    return merge_metrics(metrics_path, metrics, skipped)
+
+
+def merge_metrics(path: Path, metrics: dict[str, Any], skipped: dict[str, str]
+                  ) -> dict[str, Any]:
+    """Merge scores into metrics.json (atomically): `metrics` replace earlier values, and
+    `skipped_metrics` maps every metric that could not be computed to its reason (a metric
+    scored now leaves it; a metric skipped now leaves the scores). Returns the result."""
+    current = read_metrics(path)
+    reasons = {k: v for k, v in (current.get("skipped_metrics") or {}).items()
+               if k not in metrics}
+    reasons.update(skipped)
+    updates = {k: v for k, v in metrics.items() if v is not None}
+    reasons.update({k: "undefined" for k, v in metrics.items() if v is None})
+    current = {k: v for k, v in current.items() if k not in reasons}
+    current.update(updates)
+    current["skipped_metrics"] = dict(sorted(reasons.items()))
+    if not reasons:
+        current.pop("skipped_metrics")
+    write_json_atomic(path, current)
+    return current
+
+
+def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None,
+                 datamodule=None) -> dict[str, Any]:
+    """Score the run in run_dir; return its merged metrics.json object.
+
+    Without cfg/system/datamodule, everything is loaded from the run folder (src.runs.load_run).
+    A featurizer model (`model.featurizer` in the config) is refit on the train set, which is
+    deterministic, so a rerun gives the same numbers.
+    """
+    run_dir = Path(run_dir)
+    if cfg is None:
+        cfg = load_config(run_dir)
+    if cfg.model.get("featurizer") is not None:
+        from hydra.utils import instantiate
+
+        if datamodule is None:
+            datamodule = build_datamodule(cfg)
+        splits = Splits(datamodule.train_set, datamodule.test_set)
+        representer = instantiate(cfg.model.featurizer).fit(splits.train)
+    elif system is None or datamodule is None:
+        _, representer, datamodule = load_run(run_dir)  # cfg keeps the caller's overrides
+        splits = Splits(datamodule.train_set, datamodule.test_set)
+    else:
+        splits, representer = Splits(datamodule.train_set, datamodule.test_set), system
+    return evaluate_after_train(cfg, representer, splits, run_dir)
