@@ -312,45 +312,39 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
 
     def fit(self, X: Any, y: Any = None) -> TSRep:
         """Train the encoder on the series of X (y is ignored: self-supervised)."""
-        import lightning as L
         from hydra.errors import InstantiationException
-        from hydra.utils import instantiate
         from lightning.pytorch.callbacks import LearningRateMonitor
 
-        from src.build import build_system
+        from src.build import (
+            build_callbacks,
+            build_datamodule,
+            build_sampler,
+            build_system,
+            fit,
+            seed_run,
+        )
         from src.callbacks.clusterability import Clusterability
-        from src.data.datamodule import SeriesDataModule
 
         cfg = self.config()
-        sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
+        sampler = build_sampler(cfg)
         train = as_series_set(X, "X", min_length=getattr(sampler, "min_length", 1))
         if len(train) < 2:
             raise ValueError("TSRep.fit needs at least 2 series (the triplet loss draws "
                              "negatives from the batch); got 1 sample")
         with torch.random.fork_rng(devices=list(range(torch.cuda.device_count()))), \
                 _keep_global_state():
-            L.seed_everything(cfg.seed, workers=True, verbose=False)
-            if cfg.get("threads"):
-                torch.set_num_threads(int(cfg.threads))
-            dm = SeriesDataModule(loader=partial(Splits, train, train),
-                                  batch_size=cfg.dataset.batch_size,
-                                  eval_batch_size=cfg.dataset.eval_batch_size,
-                                  standardise=cfg.dataset.standardise, seed=cfg.seed,
-                                  view_sampler=sampler)
-            dm.setup("fit")
+            seed_run(cfg)
+            dm = build_datamodule(cfg, loader=partial(Splits, train, train))
             try:
                 system = build_system(cfg, dm)
             except InstantiationException as e:  # a value no check above foresaw
                 raise ValueError(f"TSRep: cannot build model={cfg.model.name}: "
                                  f"{_root_cause(e)}") from None
             # Scoring needs labels and a run folder, the lr monitor a logger: both are left out.
-            callbacks = [cb for cb in (instantiate(c) for c in cfg.callbacks.values()
-                                       if c is not None)
-                         if not isinstance(cb, (Clusterability, LearningRateMonitor))]
+            callbacks = build_callbacks(cfg, skip=(Clusterability, LearningRateMonitor))
             with tempfile.TemporaryDirectory() as tmp:
-                trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=False,
-                                      enable_checkpointing=False, default_root_dir=tmp)
-                trainer.fit(system, datamodule=dm)
+                fit(cfg, system, dm, list(callbacks.values()), logger=False, root_dir=tmp,
+                    enable_checkpointing=False)
         self.encoder_ = system.encoder.cpu().eval()
         self.mean_, self.std_ = dm.mean, dm.std
         self.n_channels_in_ = train.n_channels
@@ -459,42 +453,21 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
                                   f"({type(e).__name__}: {e})") from None
 
     @classmethod
-    def from_run(cls, run_dir: str | Path, checkpoint: str = "last.ckpt") -> TSRep:
+    def from_run(cls, run_dir: str | Path, checkpoint: str | None = None) -> TSRep:
         """The fitted TSRep of a finished `src.train` run: its encoder weights, the training
         standardisation statistics saved in the checkpoint, and as `overrides` the run's
         command-line overrides (so fit() retrains with the run's settings). The training data
         is not read."""
-        from src.runs import CheckpointError, RunError, load_config, read_checkpoint
+        from src.run_dir import CHECKPOINT
+        from src.runs import load_encoder, load_overrides
 
-        run_dir = Path(run_dir)
-        cfg = load_config(run_dir)
-        path = run_dir / "checkpoints" / checkpoint
-        if not path.exists():
-            raise RunError(f"{path} not found: the run did not finish a checkpoint")
-        if cfg.model.get("encoder") is None:
-            raise RunError(f"{run_dir} is a model={cfg.model.name} run: no trained encoder")
-        ckpt = read_checkpoint(path)
-        if "state_dict" not in ckpt:
-            raise CheckpointError(f"{path} holds no state_dict: not a checkpoint of src.train")
-        stats = ckpt.get("SeriesDataModule", {})
-        mean, std = stats.get("mean"), stats.get("std")
-        if cfg.dataset.standardise and mean is None:
-            raise RunError(f"{path} holds no standardisation statistics (SeriesDataModule mean/"
-                           "std); it predates them: retrain the run")
-        state = {k.removeprefix("encoder."): v for k, v in ckpt["state_dict"].items()
-                 if k.startswith("encoder.")}
-        # Channels: the statistics' size, else the input width of the encoder's first weight
-        # ((out, in) or (out, in, k); weight-norm magnitudes, (out, 1, 1), are skipped).
-        n_channels = len(mean) if mean is not None else next(
-            v.shape[1] for k, v in state.items() if v.ndim >= 2 and not k.endswith("original0"))
-        overrides_path = run_dir / ".hydra" / "overrides.yaml"
-        overrides = [o for o in (OmegaConf.load(overrides_path) if overrides_path.exists() else [])
-                     if not o.lstrip("+~").startswith("hydra")]
-        model = cls(overrides=tuple(overrides))
+        trained = load_encoder(run_dir, checkpoint or CHECKPOINT)
+        model = cls(overrides=tuple(load_overrides(run_dir)))
         return model._set_fitted({
-            "encoder": state, "mean": mean, "std": std, "n_channels": n_channels,
-            "model_config": OmegaConf.to_container(cfg.model, resolve=True),
-            "eval_batch_size": cfg.dataset.eval_batch_size})
+            "encoder": trained.state, "mean": trained.mean, "std": trained.std,
+            "n_channels": trained.n_channels,
+            "model_config": OmegaConf.to_container(trained.cfg.model, resolve=True),
+            "eval_batch_size": trained.cfg.dataset.eval_batch_size})
 
 
 class _keep_global_state:

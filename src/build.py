@@ -1,34 +1,113 @@
-"""Build what a run is made of from its config: the DataModule and the LightningModule.
+"""Build what a run is made of from its config, and fit it: the one training path.
 
-The lower layer of the package: src.train, src.runs (reloading a run), src.scoring and the
-Python API build through these functions and nothing else."""
+The lower layer of the package: src.train (the command line), src.runs (reloading a run),
+src.scoring and the Python API (TSRep.fit) build and fit through these functions only.
+
+    seed_run(cfg)                       seeds and thread count
+    build_datamodule(cfg[, loader])     SeriesDataModule, set up (data read, standardised)
+    build_system(cfg, dm)               the model's LightningModule, encoder sized to the data
+    build_callbacks(cfg[, skip])        conf/callbacks/, instantiated
+    fit(cfg, system, dm, ...)           a Lightning Trainer from conf/trainer/, fitted
+"""
 
 from __future__ import annotations
 
+import logging
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
 import lightning as L
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from src.data.datamodule import SeriesDataModule
+from src.data.series import Splits
 from src.data.transforms import with_length
+from src.systems.base import RepresentationSystem
 
 
-def build_datamodule(cfg: DictConfig) -> SeriesDataModule:
-    """The dataset's DataModule with the model's view sampler; setup() already run."""
-    sampler = instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
-    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
+def seed_run(cfg: DictConfig) -> None:
+    """Seed Python, numpy and torch from cfg.seed (dataloader workers too) and set torch's
+    intra-op threads to cfg.threads (None keeps torch's default)."""
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
+
+
+def build_sampler(cfg: DictConfig) -> Any | None:
+    """The model's view sampler (conf/model/sampler/), or None for a model without views."""
+    return instantiate(cfg.model.sampler) if cfg.model.get("sampler") else None
+
+
+def build_datamodule(cfg: DictConfig, loader: Callable[[], Splits] | None = None
+                     ) -> SeriesDataModule:
+    """The dataset's DataModule with the model's view sampler; setup() already run.
+
+    loader: what gives the splits; default the dataset config's loader (with the
+    fixed-length transform of `dataset.length`). TSRep.fit passes its arrays here."""
+    if loader is None:
+        loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
     dm = SeriesDataModule(loader=loader,
                           batch_size=cfg.dataset.batch_size,
                           eval_batch_size=cfg.dataset.eval_batch_size,
                           standardise=cfg.dataset.standardise, seed=cfg.seed,
-                          view_sampler=sampler)
+                          view_sampler=build_sampler(cfg))
     dm.setup("fit")
     return dm
 
 
-def build_system(cfg: DictConfig, dm: SeriesDataModule) -> L.LightningModule:
-    """The model's LightningModule, its encoder sized to the data."""
+def build_system(cfg: DictConfig, dm: SeriesDataModule) -> RepresentationSystem:
+    """The model's system (src.systems.base.RepresentationSystem), its encoder sized to the
+    data: the config's system factory gets encoder, loss and optimizer, and the data
+    arguments the system class declares in `data_args` (n_train)."""
+    factory = instantiate(cfg.model.system)  # a functools.partial of the system class
+    cls = factory.func
+    if not (isinstance(cls, type) and issubclass(cls, RepresentationSystem)):
+        raise TypeError(f"model.system._target_ {cfg.model.system._target_} is not a "
+                        "src.systems.base.RepresentationSystem")
+    data = {"n_train": len(dm.train_set)}
+    unknown = sorted(set(cls.data_args) - set(data))
+    if unknown:
+        raise TypeError(f"{cls.__name__}.data_args names {unknown}; build_system gives "
+                        f"{sorted(data)}")
     encoder = instantiate(cfg.model.encoder)(in_channels=dm.n_channels)
-    return instantiate(cfg.model.system)(
-        encoder=encoder, loss=instantiate(cfg.model.loss),
-        optimizer=instantiate(cfg.model.optimizer), n_train=len(dm.train_set), seed=cfg.seed)
+    return factory(encoder=encoder, loss=instantiate(cfg.model.loss),
+                   optimizer=instantiate(cfg.model.optimizer),
+                   **{name: data[name] for name in cls.data_args})
+
+
+def build_callbacks(cfg: DictConfig, skip: tuple[type, ...] = ()) -> dict[str, L.Callback]:
+    """The callbacks of conf/callbacks/ (null entries left out), by name, except instances
+    of the `skip` classes."""
+    built = {name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None}
+    return {name: c for name, c in built.items() if not isinstance(c, skip)}
+
+
+# Lightning's notices that say nothing about a run of this package (one worker on purpose,
+# the GPU left unused on request, a logging interval longer than a tiny run, a deprecation).
+QUIET = (".*does not have many workers.*", ".*GPU available but not used.*", ".*LeafSpec.*",
+         ".*smaller than the logging interval.*")
+
+
+def quiet_lightning() -> None:
+    """Mute QUIET and Lightning's INFO lines (device summary); done by fit()."""
+    for message in QUIET:
+        warnings.filterwarnings("ignore", message=message)
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def fit(cfg: DictConfig, system: L.LightningModule, dm: SeriesDataModule,
+        callbacks: list[L.Callback], logger: Any, root_dir: str | Path,
+        ckpt_path: str | Path | None = None, **trainer_args: Any) -> L.Trainer:
+    """Fit `system` on `dm` with the Trainer of conf/trainer/ (plus trainer_args); resume
+    from ckpt_path when given, loaded with weights_only=True. Returns the trainer."""
+    quiet_lightning()
+    trainer: L.Trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger,
+                                     default_root_dir=str(root_dir), **trainer_args)
+    trainer.fit(system, datamodule=dm, ckpt_path=None if ckpt_path is None else str(ckpt_path),
+                weights_only=True)
+    return trainer

@@ -16,6 +16,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from src.data.series import DataError, Splits, resolve_class
+from src.kinds import is_learned
 
 
 class ConfigError(DataError):
@@ -51,8 +52,8 @@ ENCODER_SIZES = ("out_dim", "channels", "depth", "reduced_size", "kernel_size", 
 
 
 def trains(cfg: DictConfig) -> bool:
-    """Whether the model is trained by Lightning (not a featurizer fitted in one pass)."""
-    return cfg.model.get("featurizer") is None
+    """Whether the model is trained by Lightning (src.kinds: kind learned)."""
+    return is_learned(cfg)
 
 
 def check_config(cfg: DictConfig) -> None:

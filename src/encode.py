@@ -29,8 +29,10 @@ import torch
 from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
+from src.cli import exit_on_help
 from src.data.series import DataError, SeriesSet
 from src.io import check_output_path
+from src.models.contracts import PerStepEncoder
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 OUTPUT_SUFFIXES = (".npy", ".parquet")
@@ -187,7 +189,7 @@ def encode_run(args: dict[str, Any]) -> dict[str, Any]:
         torch.set_num_threads(int(args["threads"]))
     model = TSRep.from_run(args["run_dir"], **({"checkpoint": args["checkpoint"]}
                                                 if args["checkpoint"] else {}))
-    if args["per_timestep"] and not hasattr(model.encoder_, "per_timestep"):
+    if args["per_timestep"] and not isinstance(model.encoder_, PerStepEncoder):
         raise DataError(f"per_timestep=true: the run's encoder "
                         f"({type(model.encoder_).__name__}) has no per-step output")
     read = {**_read_defaults(load_config(args["run_dir"])),
@@ -211,8 +213,10 @@ def encode_run(args: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     from src.runs import RunError
 
+    argv = sys.argv[1:] if argv is None else argv
+    exit_on_help(argv, __doc__)
     try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
+        args = parse_args(argv)
         r = encode_run(args)
     except (DataError, RunError) as e:
         raise SystemExit(f"error: {e}") from None

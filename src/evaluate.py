@@ -16,6 +16,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from src.cli import exit_on_help
 from src.data.series import DataError
 from src.runs import RunError, load_config
 from src.scoring import evaluate_after_train, evaluate_run, merge_metrics, represent
@@ -25,6 +26,7 @@ __all__ = ["evaluate_after_train", "evaluate_run", "main", "merge_metrics", "rep
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    exit_on_help(argv, __doc__)
     usage = "usage: python -m src.evaluate run_dir=<run folder> [key=value ...]"
     bad = [a for a in argv if "=" not in a]
     if bad:

@@ -170,11 +170,14 @@ def main(argv: list[str] | None = None) -> None:
     from omegaconf import OmegaConf
 
     from src.api import TSRep
+    from src.cli import exit_on_help
     from src.data.series import DataError
     from src.io import check_output_path
     from src.runs import RunError
 
-    args = OmegaConf.to_container(OmegaConf.from_dotlist(sys.argv[1:] if argv is None else argv))
+    argv = sys.argv[1:] if argv is None else argv
+    exit_on_help(argv, __doc__)
+    args = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
     unknown = sorted(set(args) - {"run_dir", "output", "checkpoint"})
     if unknown or "run_dir" not in args or "output" not in args:
         raise SystemExit("usage: python -m src.export run_dir=<run> output=<encoder.pt | "

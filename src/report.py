@@ -12,7 +12,6 @@ the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric fo
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import re
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import yaml
 
 from src import paper_numbers
@@ -73,20 +73,34 @@ class Row:
         models = [r.metrics.get("model") or r.choices.get("model") for r in self.runs]
         return next((m for m in models if m), "")
 
-    def values(self, metric: str) -> list[float]:
-        out = []
-        for run in self.runs:
-            v = run.metrics.get(metric)
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-                out.append(float(v))
-        return out
-
     def stats(self, metric: str) -> tuple[float, float, int]:
         """(mean, sample std (ddof 1; nan for n < 2), n) over the seeds that have `metric`."""
-        v = self.values(metric)
-        if not v:
-            return math.nan, math.nan, 0
-        return float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else math.nan, len(v)
+        mean, std, n = summary([self], [metric]).iloc[0]
+        return float(mean), float(std), int(n)
+
+
+def _number(value: Any) -> float:
+    """A metric value as a float: nan for a missing, non-numeric, boolean or infinite one."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return float(value) if ok else math.nan
+
+
+def frame(rows: list[Row], metrics: list[str]) -> pd.DataFrame:
+    """One line per run, indexed by its configuration (the row's number and label), dataset
+    and seed; a column per metric (nan where the run has no finite number)."""
+    index = pd.MultiIndex.from_tuples(
+        [(i, row.label, row.dataset,
+          seed if isinstance(seed := run.metrics.get("seed"), int) else None)
+         for i, row in enumerate(rows) for run in row.runs],
+        names=["row", "configuration", "dataset", "seed"])
+    values = [[_number(run.metrics.get(m)) for m in metrics] for row in rows for run in row.runs]
+    return pd.DataFrame(values, index=index, columns=metrics, dtype=float)
+
+
+def summary(rows: list[Row], metrics: list[str]) -> pd.DataFrame:
+    """Per row (index: its number) and metric: mean, sample std (ddof 1; nan for n < 2) and
+    count of the runs with the metric; columns (metric, "mean" | "std" | "count")."""
+    return frame(rows, metrics).groupby(level="row").agg(["mean", "std", "count"])
 
 
 def _read_yaml(path: Path) -> Any:
@@ -180,17 +194,14 @@ def select_metrics(runs: list[Run], wanted: list[str] | None) -> list[str]:
     return out + [TIME]
 
 
-def best_rows(rows: list[Row], metric: str) -> set[int]:
-    """Indices of the rows with the best mean of `metric` within their dataset (ties: all)."""
-    best: set[int] = set()
-    sign = -1.0 if lower_is_better(metric) else 1.0
-    for dataset in {r.dataset for r in rows}:
-        scored = [(sign * r.stats(metric)[0], i) for i, r in enumerate(rows)
-                  if r.dataset == dataset and r.stats(metric)[2] > 0]
-        if scored:
-            top = max(s for s, _ in scored)
-            best |= {i for s, i in scored if math.isclose(s, top, rel_tol=1e-12, abs_tol=1e-12)}
-    return best
+def best_rows(rows: list[Row], metric: str, stats: pd.DataFrame | None = None) -> set[int]:
+    """Indices of the rows with the best mean of `metric` within their dataset (ties: all).
+    stats: summary(rows, [metric, ...]) when already computed."""
+    stats = summary(rows, [metric]) if stats is None else stats
+    score = stats[(metric, "mean")] * (-1.0 if lower_is_better(metric) else 1.0)
+    top = score.groupby([r.dataset for r in rows]).transform("max")
+    return {i for i, (s, t) in enumerate(zip(score, top, strict=True))
+            if not math.isnan(s) and math.isclose(s, t, rel_tol=1e-12, abs_tol=1e-12)}
 
 
 def _fmt(mean: float, std: float | None, n: int | None = None, time: bool = False) -> str:
@@ -226,13 +237,27 @@ def column_name(metric: str) -> str:
 
 
 def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
-                   runs: list[Run], paper: bool) -> None:
-    best = {m: best_rows(rows, m) for m in metrics}
-    head = ["configuration", "dataset", "runs"] + (["paper row"] if paper else [])
+                   runs: list[Run], paper: bool, stats: pd.DataFrame | None = None) -> None:
+    stats = summary(rows, metrics) if stats is None else stats
+    head = ["configuration", "dataset", "runs"]
+    columns = [[r.label.replace("|", "\\|") for r in rows], [r.dataset for r in rows],
+               [str(len(r.runs)) for r in rows]]
+    if paper:
+        head.append("paper row")
+        columns.append([paper_numbers.label(r.paper_row)
+                        if paper_numbers.paper_dataset(r.dataset) is not None else "—"
+                        for r in rows])
     for m in metrics:
+        best = best_rows(rows, m, stats)
+        cells = [_fmt(mean, std, n, time=m == TIME)
+                 for mean, std, n in stats[m].itertuples(index=False, name=None)]
         head.append(column_name(m))
+        columns.append([f"**{c}**" if i in best else c for i, c in enumerate(cells)])
         if paper:
             head.append("paper")
+            columns.append([_fmt_paper(_paper(r, m), m) for r in rows])
+    table = pd.DataFrame(dict(enumerate(columns)))
+    table.columns = head  # "paper" repeats: one beside each metric
     lines = [f"# Report: {folder}", ""]
     n_open = sum(not r.finished for r in runs)
     lines.append(f"{len(runs)} runs in {len(rows)} configurations; {n_open} not finished. "
@@ -247,19 +272,9 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
                               if paper_numbers.paper_dataset(r.dataset) is None})
         if unpublished:
             lines.append(f"The paper has no numbers for {', '.join(unpublished)}.")
-    lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for i, row in enumerate(rows):
-        cells = [row.label.replace("|", "\\|"), row.dataset, str(len(row.runs))]
-        if paper:
-            published = paper_numbers.paper_dataset(row.dataset) is not None
-            cells.append(paper_numbers.label(row.paper_row) if published else "—")
-        for m in metrics:
-            mean, std, n = row.stats(m)
-            text = _fmt(mean, std, n, time=m == TIME)
-            cells.append(f"**{text}**" if i in best[m] else text)
-            if paper:
-                cells.append(_fmt_paper(_paper(row, m), m))
-        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| " + " | ".join(table.columns) + " |", "|" + "---|" * table.shape[1]]
+    lines += ["| " + " | ".join(cells) + " |"
+              for cells in table.itertuples(index=False, name=None)]
     if paper:
         lines += _published_only(rows, metrics)
     unfinished = [r for r in runs if not r.finished]
@@ -289,35 +304,32 @@ def _published_only(rows: list[Row], metrics: list[str]) -> list[str]:
     return lines
 
 
-def write_csv(path: Path, rows: list[Row], metrics: list[str], paper: bool) -> None:
-    best = {m: best_rows(rows, m) for m in metrics}
-    head = ["configuration", "dataset", "paper_row", "runs"]
+def write_csv(path: Path, rows: list[Row], metrics: list[str], paper: bool,
+              stats: pd.DataFrame | None = None) -> None:
+    """One line per row; empty cells where there is no number (csv's \\r\\n line ends)."""
+    stats = summary(rows, metrics) if stats is None else stats
+    table = pd.DataFrame({"configuration": [r.label for r in rows],
+                          "dataset": [r.dataset for r in rows],
+                          "paper_row": [r.paper_row for r in rows],
+                          "runs": [len(r.runs) for r in rows]})
+    best = {m: best_rows(rows, m, stats) for m in metrics}
     for m in metrics:
-        head += [f"{m} mean", f"{m} std", f"{m} n"]
+        for stat, name in (("mean", "mean"), ("std", "std"), ("count", "n")):
+            table[f"{m} {name}"] = stats[(m, stat)].to_numpy()
         if paper:
-            head += [f"{m} paper mean", f"{m} paper std", f"{m} paper table"]
-    head.append("best")
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(head)
-        for i, row in enumerate(rows):
-            out: list[Any] = [row.label, row.dataset, row.paper_row, len(row.runs)]
-            for m in metrics:
-                mean, std, n = row.stats(m)
-                out += ["" if n == 0 else mean, "" if math.isnan(std) else std, n]
-                if paper:
-                    hit = _paper(row, m)
-                    out += ["", "", ""] if hit is None else [hit[0], "" if hit[1] is None
-                                                             else hit[1], hit[2]]
-            out.append(";".join(m for m in metrics if i in best[m]))
-            w.writerow(out)
+            hits = [_paper(r, m) or (None, None, None) for r in rows]
+            for k, name in enumerate(("mean", "std", "table")):
+                table[f"{m} paper {name}"] = [h[k] for h in hits]
+    table["best"] = [";".join(m for m in metrics if i in best[m]) for i in range(len(rows))]
+    table.to_csv(path, index=False, lineterminator="\r\n")
 
 
 def plot_file(metric: str) -> str:
     return "report_" + re.sub(r"[^A-Za-z0-9]+", "_", metric).strip("_") + ".png"
 
 
-def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool) -> list[Path]:
+def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool,
+                stats: pd.DataFrame | None = None) -> list[Path]:
     """One horizontal bar chart per metric: mean ± std per configuration (paper: a marker)."""
     import matplotlib
 
@@ -326,15 +338,15 @@ def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool) 
 
     several = len({r.dataset for r in rows}) > 1
     names = [f"{r.dataset}: {r.label}" if several else r.label for r in rows]
+    stats = summary(rows, metrics) if stats is None else stats
     written = []
     for m in metrics:
-        stats = [r.stats(m) for r in rows]
-        if not any(n for _, _, n in stats):
+        if not stats[(m, "count")].any():
             continue
         fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.4))
         y = np.arange(len(rows))
-        means = [0.0 if n == 0 else mu for mu, _, n in stats]
-        errs = [0.0 if n < 2 else sd for _, sd, n in stats]
+        means = stats[(m, "mean")].fillna(0.0).to_numpy()  # no seed: 0
+        errs = stats[(m, "std")].fillna(0.0).to_numpy()  # fewer than 2 seeds: 0
         ax.barh(y, means, xerr=errs, color="tab:blue", alpha=0.8, capsize=3,
                 label="mean ± std over seeds")
         if paper:
@@ -365,9 +377,10 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
         raise SystemExit(f"error: no run folders (metrics.json or .hydra/) under {folder}")
     rows = group(runs, folder)
     columns = select_metrics(runs, metrics)
-    write_markdown(folder / "report.md", folder, rows, columns, runs, paper)
-    write_csv(folder / "report.csv", rows, columns, paper)
-    write_plots(folder, rows, columns, paper)
+    stats = summary(rows, columns)
+    write_markdown(folder / "report.md", folder, rows, columns, runs, paper, stats)
+    write_csv(folder / "report.csv", rows, columns, paper, stats)
+    write_plots(folder, rows, columns, paper, stats)
     return rows
 
 

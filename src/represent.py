@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 from typing import Any
 
 import numpy as np
@@ -12,6 +11,7 @@ from tqdm.auto import tqdm
 
 from src.data.datamodule import collate
 from src.data.series import SeriesSet
+from src.models.contracts import PerStepEncoder
 
 
 @torch.no_grad()
@@ -29,11 +29,8 @@ def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
     """
     was_training = encoder.training
     encoder.eval()
-    if per_timestep and not hasattr(encoder, "per_timestep"):
+    if per_timestep and not isinstance(encoder, PerStepEncoder):
         raise ValueError(f"{type(encoder).__name__} has no per-step output (per_timestep)")
-    # CausalCNNEncoder.per_timestep(x) is causal; other encoders' take the lengths too.
-    step_takes_lengths = per_timestep and "lengths" in inspect.signature(
-        encoder.per_timestep).parameters
     device = device or next(encoder.parameters()).device
     lengths = series_set.lengths
     order = np.argsort(lengths, kind="stable")
@@ -46,8 +43,7 @@ def encode_series(encoder: nn.Module, series_set: SeriesSet, batch_size: int,
             idx = order[lo:lo + batch_size]
             b = collate(series_set, idx.tolist()).to(device)
             if per_timestep:
-                z = (encoder.per_timestep(b.x, b.lengths) if step_takes_lengths
-                     else encoder.per_timestep(b.x)).float().cpu().numpy()  # (B, T, L)
+                z = encoder.per_timestep(b.x, b.lengths).float().cpu().numpy()  # (B, T, L)
                 for j, i in enumerate(idx):
                     out[i] = z[j, :lengths[i]]
             else:

@@ -6,6 +6,7 @@ import json
 import pickle
 import warnings
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.build import build_datamodule, build_system
 from src.data.datamodule import SeriesDataModule
+from src.run_dir import CHECKPOINT, RunDir
 
 
 class RunError(FileNotFoundError):
@@ -57,20 +59,9 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     return state
 
 
-RUN_CONFIG = "run_config.yaml"  # written by src.train into every run folder (and on resume)
-HYDRA_CONFIG = Path(".hydra") / "config.yaml"  # written by Hydra for runs of the CLI
-
-
-def config_path(run_dir: str | Path) -> Path:
-    """The config file of a run: run_config.yaml (what the run trains with, kept up to date
-    on resume), else Hydra's .hydra/config.yaml (folders of older versions)."""
-    run_dir = Path(run_dir)
-    return run_dir / RUN_CONFIG if (run_dir / RUN_CONFIG).is_file() else run_dir / HYDRA_CONFIG
-
-
 def load_config(run_dir: str | Path) -> DictConfig:
-    """The config a run was trained with (see config_path)."""
-    path = config_path(run_dir)
+    """The config a run was trained with (RunDir.config: run_config.yaml, else .hydra/)."""
+    path = RunDir(run_dir).config
     if not path.exists():
         raise RunError(f"{path} not found: is {run_dir} a run folder of src.train?")
     try:
@@ -96,16 +87,67 @@ def read_metrics(path: str | Path) -> dict[str, Any]:
     return metrics
 
 
+def read_run_checkpoint(run_dir: str | Path, checkpoint: str = CHECKPOINT) -> dict[str, Any]:
+    """The checkpoint <run_dir>/checkpoints/<checkpoint> of a src.train run (read_checkpoint),
+    with its state_dict; RunError / CheckpointError naming the file otherwise."""
+    path = RunDir(run_dir).checkpoint_file(checkpoint)
+    if not path.exists():
+        raise RunError(f"{path} not found: the run did not finish a checkpoint")
+    ckpt = read_checkpoint(path)
+    if "state_dict" not in ckpt:
+        raise CheckpointError(f"{path} holds no state_dict: not a checkpoint of src.train")
+    return ckpt
+
+
+def load_overrides(run_dir: str | Path) -> list[str]:
+    """The command-line overrides a run was launched with (.hydra/overrides.yaml), without
+    Hydra's own keys; [] when the run has none (in-process runs)."""
+    path = RunDir(run_dir).overrides
+    return [str(o) for o in (OmegaConf.load(path) if path.exists() else [])
+            if not str(o).lstrip("+~").startswith("hydra")]
+
+
+@dataclass
+class TrainedEncoder:
+    """What a run's checkpoint holds for encoding new data, without its training data.
+
+    cfg: the run config; state: the encoder's state_dict; mean, std: (C,) float64 training
+    statistics (None without standardisation); n_channels: C the encoder was built for."""
+
+    cfg: DictConfig
+    state: dict[str, torch.Tensor]
+    mean: torch.Tensor | None
+    std: torch.Tensor | None
+    n_channels: int
+
+
+def load_encoder(run_dir: str | Path, checkpoint: str = CHECKPOINT) -> TrainedEncoder:
+    """The trained encoder of a run and its standardisation statistics; the data is not read
+    (for TSRep.from_run, src.encode, src.export)."""
+    cfg = load_config(run_dir)
+    if cfg.model.get("encoder") is None:
+        raise RunError(f"{run_dir} is a model={cfg.model.name} run: no trained encoder")
+    ckpt = read_run_checkpoint(run_dir, checkpoint)
+    path = RunDir(run_dir).checkpoint_file(checkpoint)
+    stats = ckpt.get("SeriesDataModule", {})
+    mean, std = stats.get("mean"), stats.get("std")
+    if cfg.dataset.standardise and mean is None:
+        raise RunError(f"{path} holds no standardisation statistics (SeriesDataModule mean/"
+                       "std); it predates them: retrain the run")
+    n_channels = stats.get("n_channels", len(mean) if mean is not None else None)
+    if n_channels is None:
+        raise RunError(f"{path} records no channel count (SeriesDataModule n_channels); it "
+                       "predates it: retrain the run")
+    state = {k.removeprefix("encoder."): v for k, v in ckpt["state_dict"].items()
+             if k.startswith("encoder.")}
+    return TrainedEncoder(cfg, state, mean, std, int(n_channels))
+
+
 def load_run(run_dir: str | Path) -> tuple[DictConfig, L.LightningModule, SeriesDataModule]:
     """(config, system with the weights of checkpoints/last.ckpt in eval mode, datamodule
     with its splits standardised as in training)."""
     cfg = load_config(run_dir)
-    ckpt_path = Path(run_dir) / "checkpoints" / "last.ckpt"
-    if not ckpt_path.exists():
-        raise RunError(f"{ckpt_path} not found: the run did not finish a checkpoint")
-    ckpt = read_checkpoint(ckpt_path)  # before the data is read: a bad file fails at once
-    if "state_dict" not in ckpt:
-        raise CheckpointError(f"{ckpt_path} holds no state_dict: not a checkpoint of src.train")
+    ckpt = read_run_checkpoint(run_dir)  # before the data is read: a bad file fails at once
     dm = build_datamodule(cfg)
     system = build_system(cfg, dm)
     system.load_state_dict(ckpt["state_dict"])

@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import lightning as L
 import numpy as np
 from omegaconf import DictConfig
 
@@ -20,17 +21,24 @@ from src.build import build_datamodule
 from src.data.series import SeriesSet, Splits
 from src.evaluation.tasks import evaluate_predictor, evaluate_representations
 from src.io import write_json_atomic
+from src.kinds import FEATURIZER, LEARNED, PREDICTOR, is_learned, model_kind
 from src.represent import encode_set
+from src.run_dir import RunDir
 from src.runs import load_config, load_run, read_metrics
 from src.sweep import BASE_KEYS, required_keys
 
 
-def represent(representer, s: SeriesSet, batch_size: int) -> np.ndarray:
-    """(N, L) representations of s: a featurizer's transform, else the encoder of a system
-    (or an encoder itself) through src.represent.encode_set."""
-    if hasattr(representer, "transform"):
+def represent(representer: Any, s: SeriesSet, batch_size: int, kind: str = LEARNED
+              ) -> np.ndarray:
+    """(N, L) representations of s: a featurizer's transform (kind featurizer), else the
+    `encoder` of a trained system, or an encoder itself (kind learned), through
+    src.represent.encode_set."""
+    if kind == FEATURIZER:
         return np.asarray(representer.transform(s))
-    return encode_set(getattr(representer, "encoder", representer), s, batch_size)
+    if kind != LEARNED:
+        raise ValueError(f"a model of kind {kind!r} gives no representations")
+    encoder = representer.encoder if isinstance(representer, L.LightningModule) else representer
+    return encode_set(encoder, s, batch_size)
 
 
 def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: str | Path
@@ -47,7 +55,7 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
 
     run_dir = Path(run_dir)
     train, test = splits.train, splits.test
-    metrics_path = run_dir / "metrics.json"
+    metrics_path = RunDir(run_dir).metrics
     previous = read_metrics(metrics_path)  # before the work: a corrupt file fails at once
     step = int(previous.get("steps") or 0)
     eval_cfg = cfg.dataset.eval
@@ -59,16 +67,17 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
         print(f"{train.source}: {reason}; skipped {', '.join(skipped) or 'nothing'}",
               flush=True)
     else:
-        writer = SummaryWriter(log_dir=str(run_dir / "tb"))
+        writer = SummaryWriter(log_dir=str(RunDir(run_dir).tb))
         try:
-            if not hasattr(representer, "transform") and hasattr(representer, "predict"):
+            kind = model_kind(cfg)
+            if kind == PREDICTOR:
                 metrics = evaluate_predictor(representer, train, test, eval_cfg,
                                              out_dir=run_dir, writer=writer, step=step)
             else:
                 batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
                 metrics = evaluate_representations(
-                    represent(representer, train, batch), train.labels,
-                    represent(representer, test, batch), test.labels, train.class_names,
+                    represent(representer, train, batch, kind), train.labels,
+                    represent(representer, test, batch, kind), test.labels, train.class_names,
                     eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
                     cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped)
             for key, value in metrics.items():
@@ -104,13 +113,13 @@ def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None
     """Score the run in run_dir; return its merged metrics.json object.
 
     Without cfg/system/datamodule, everything is loaded from the run folder (src.runs.load_run).
-    A featurizer model (`model.featurizer` in the config) is refit on the train set, which is
+    A featurizer or predictor model (src.kinds; `model.featurizer` in the config) is refit on the train set, which is
     deterministic, so a rerun gives the same numbers.
     """
     run_dir = Path(run_dir)
     if cfg is None:
         cfg = load_config(run_dir)
-    if cfg.model.get("featurizer") is not None:
+    if not is_learned(cfg):
         from hydra.utils import instantiate
 
         if datamodule is None:

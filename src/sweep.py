@@ -28,7 +28,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from src.runs import config_path
+from src.kinds import PREDICTOR, is_learned, model_kind
+from src.run_dir import RunDir
 
 # conf/hydra/launcher/joblib.yaml shares its name with the plugin's schema on purpose (Hydra
 # then validates its keys); Hydra warns about that on every use.
@@ -106,20 +107,6 @@ def check_job_source(cfg: DictConfig) -> None:
         check_source(HydraConfig.get().sweep.dir)
 
 
-def _is_featurizer(cfg: DictConfig) -> bool:
-    return cfg.model.get("featurizer") is not None
-
-
-def _is_predictor(cfg: DictConfig) -> bool:
-    """A featurizer that only predicts labels (DTW-1NN): scored on classification only."""
-    if not _is_featurizer(cfg):
-        return False
-    from hydra.utils import get_class
-
-    cls = get_class(cfg.model.featurizer._target_)
-    return hasattr(cls, "predict") and not hasattr(cls, "transform")
-
-
 def required_keys(cfg: DictConfig) -> set[str]:
     """The metrics.json keys of a complete run of `cfg`.
 
@@ -131,10 +118,10 @@ def required_keys(cfg: DictConfig) -> set[str]:
     metric that could not be computed, e.g. Silhouette of a single cluster, with its reason)
     or holding null (runs of older versions) counts as present (see `missing`)."""
     keys = set(BASE_KEYS)
-    if not (cfg.eval.after_train or _is_featurizer(cfg)):
+    if not (cfg.eval.after_train or not is_learned(cfg)):
         return keys
     ev = cfg.dataset.eval
-    if not _is_predictor(cfg):
+    if model_kind(cfg) != PREDICTOR:
         keys.update(CLUSTER_KEYS)
         if ev.get("nominal_class") is not None:
             keys.update(ANOMALY_KEYS)
@@ -146,8 +133,8 @@ def required_keys(cfg: DictConfig) -> set[str]:
 
 
 def load_run_config(run_dir: str | Path) -> DictConfig | None:
-    """The config a run folder was made with (src.runs.config_path), or None."""
-    path = config_path(run_dir)
+    """The config a run folder was made with (RunDir.config), or None."""
+    path = RunDir(run_dir).config
     return OmegaConf.load(path) if path.exists() else None
 
 
@@ -155,7 +142,7 @@ def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
     """Why the run in run_dir is not finished: the missing metrics.json keys, or a one-item
     list naming the problem; [] for a finished run. cfg defaults to the run's saved config."""
     run_dir = Path(run_dir)
-    path = run_dir / "metrics.json"
+    path = RunDir(run_dir).metrics
     if not path.exists():
         return ["no metrics.json"]
     try:
@@ -164,12 +151,12 @@ def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
         return ["metrics.json is not valid JSON"]
     cfg = cfg if cfg is not None else load_run_config(run_dir)
     if cfg is None:
-        return [f"no {config_path(run_dir).name}"]
+        return [f"no {RunDir(run_dir).config.name}"]
     absent = sorted(required_keys(cfg) - set(metrics) - set(metrics.get("skipped_metrics") or {}))
     if absent:
         return absent
     max_steps = int(cfg.trainer.get("max_steps", -1) or -1)
-    if not _is_featurizer(cfg) and max_steps > 0 and int(metrics["steps"] or 0) < max_steps:
+    if is_learned(cfg) and max_steps > 0 and int(metrics["steps"] or 0) < max_steps:
         return [f"steps {metrics['steps']} < trainer.max_steps {max_steps}"]
     return []
 

@@ -4,26 +4,25 @@ from __future__ import annotations
 
 import logging
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
 import hydra
-import lightning as L
-import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
-from src.build import build_datamodule, build_system
+from src.build import build_callbacks, build_datamodule, build_system, fit, seed_run
 from src.callbacks.checkpoint import PeriodicCheckpoint, save_atomic
-from src.callbacks.clusterability import Clusterability
+from src.callbacks.contracts import ScoresTraining
 from src.checks import check_config, check_data, resume_overrides
 from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
+from src.kinds import is_learned
+from src.run_dir import RunDir
 from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
 from src.scoring import evaluate_after_train, evaluate_run
@@ -31,12 +30,6 @@ from src.sweep import SweepError, check_job_source, skip_finished
 
 log = logging.getLogger(__name__)
 
-warnings.filterwarnings("ignore", message=".*does not have many workers.*")
-warnings.filterwarnings("ignore", message=".*GPU available but not used.*")
-warnings.filterwarnings("ignore", message=".*LeafSpec.*")
-warnings.filterwarnings("ignore", message=".*smaller than the logging interval.*")
-for _name in ("lightning.pytorch", "lightning.fabric", "lightning"):
-    logging.getLogger(_name).setLevel(logging.WARNING)
 
 
 def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int,
@@ -51,13 +44,14 @@ def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int
 
 
 def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    """A reference row without representation learning (raw, MiniRocket, DTW-1NN)."""
+    """A reference row without representation learning (kind featurizer or predictor: raw,
+    MiniRocket, DTW-1NN): fitted on the train set in one pass, then scored."""
     dm = build_datamodule(cfg)
     check_data(cfg, dm.splits)
     featurizer = instantiate(cfg.model.featurizer)
     start = time.perf_counter()
     featurizer.fit(dm.train_set)
-    write_json_atomic(run_dir / "metrics.json",
+    write_json_atomic(RunDir(run_dir).metrics,
                       _base_metrics(cfg, dm, 0, 0, time.perf_counter() - start))
     return evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
 
@@ -101,7 +95,8 @@ def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
     that would change the saved run are refused (ConfigError) except checks.RESUME_ALLOWED
     (a longer trainer.max_steps, threads, eval.after_train), which are applied and saved.
     """
-    path = run_dir / "run_config.yaml"
+    files = RunDir(run_dir)
+    path = files.run_config
     if not cfg.get("resume"):
         if cfg.get("overwrite"):
             cleared = clear_run(run_dir)
@@ -112,7 +107,7 @@ def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
         check_config(cfg)
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(OmegaConf.to_container(cfg, resolve=False), path)
-        write_json_atomic(run_dir / "environment.json", environment())
+        write_json_atomic(files.environment, environment())
         return cfg
     if not path.exists():
         raise RunError(f"resume=true, but {path} does not exist: nothing to resume in {run_dir}")
@@ -123,14 +118,13 @@ def _run_config(cfg: DictConfig, run_dir: Path) -> DictConfig:
         OmegaConf.update(saved, key, value, merge=False)
     if changes:
         OmegaConf.save(saved, path)
-        hydra_dir = run_dir / ".hydra"
-        if (hydra_dir / "config.yaml").exists():
-            OmegaConf.save(saved, hydra_dir / "config.yaml")
-        if (hydra_dir / "overrides.yaml").exists():  # what TSRep.from_run retrains with
-            kept = [o for o in OmegaConf.load(hydra_dir / "overrides.yaml")
+        if files.hydra_config.exists():
+            OmegaConf.save(saved, files.hydra_config)
+        if files.overrides.exists():  # what TSRep.from_run retrains with
+            kept = [o for o in OmegaConf.load(files.overrides)
                     if o.split("=", 1)[0].lstrip("+~") not in changes]
             OmegaConf.save(OmegaConf.create(kept + [f"{k}={v}" for k, v in changes.items()]),
-                           hydra_dir / "overrides.yaml")
+                           files.overrides)
         print(f"resume=true: {', '.join(f'{k}={v}' for k, v in changes.items())} "
               f"(saved in {path})", flush=True)
     check_config(saved)
@@ -149,12 +143,10 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """
     run_dir = Path(run_dir)
     cfg = _run_config(cfg, run_dir)
-    L.seed_everything(cfg.seed, workers=True, verbose=False)
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
-    if cfg.model.get("featurizer") is not None:
+    seed_run(cfg)
+    if not is_learned(cfg):
         return _fit_featurizer(cfg, run_dir)
-    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    ckpt = RunDir(run_dir).checkpoint
     if cfg.resume:
         if not ckpt.exists():
             raise RunError(f"resume=true, but {ckpt} does not exist: the run saved no checkpoint")
@@ -165,26 +157,25 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     system = build_system(cfg, dm)
     # The checkpoint callback first: its on_train_end save precedes the final scoring.
     callbacks = {"checkpoint": PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)}
-    callbacks.update({name: instantiate(c) for name, c in cfg.callbacks.items() if c is not None})
+    callbacks.update(build_callbacks(cfg))
     callbacks["timer"] = Timer(verbose=False)
     logger = instantiate(cfg.logger, save_dir=str(run_dir))
-    trainer: L.Trainer = instantiate(cfg.trainer, callbacks=list(callbacks.values()),
-                                     logger=logger, default_root_dir=str(run_dir))
-    trainer.fit(system, datamodule=dm, ckpt_path=str(ckpt) if cfg.resume else None,
-                weights_only=True)
+    trainer = fit(cfg, system, dm, list(callbacks.values()), logger, run_dir,
+                  ckpt_path=ckpt if cfg.resume else None)
     save_atomic(trainer, ckpt)
     if not trainer.is_global_zero:
         return {}
 
-    scoring = sum(c.seconds for c in callbacks.values() if isinstance(c, Clusterability))
-    train_time = callbacks["timer"].time_elapsed("train") - scoring
+    scorers = [c for c in callbacks.values() if isinstance(c, ScoresTraining)]
+    train_time = callbacks["timer"].time_elapsed("train") - sum(c.seconds for c in scorers)
     metrics = _base_metrics(cfg, dm, trainer.global_step, trainer.current_epoch, train_time)
-    for c in callbacks.values():
-        if isinstance(c, Clusterability):
-            metrics.update(c.final)
-            if c.skipped:
-                metrics["skipped_metrics"] = dict(c.skipped)
-    write_json_atomic(run_dir / "metrics.json", metrics)
+    skipped: dict[str, str] = {}
+    for c in scorers:
+        metrics.update(c.final)
+        skipped.update(c.skipped)
+    if skipped:
+        metrics["skipped_metrics"] = skipped
+    write_json_atomic(RunDir(run_dir).metrics, metrics)
     if cfg.eval.after_train:
         metrics = evaluate_run(run_dir, cfg=cfg, system=system, datamodule=dm)
     return metrics
@@ -211,7 +202,7 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     except (DataError, RunError, SweepError) as e:
         raise SystemExit(f"error: {e}") from None
     except FloatingPointError as e:
-        raise SystemExit(f"error: {e} ({run_dir / 'checkpoints' / 'last.ckpt'})") from None
+        raise SystemExit(f"error: {e} ({RunDir(run_dir).checkpoint})") from None
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

@@ -310,7 +310,7 @@ def test_ts2vec_encoder_is_the_running_mean_of_the_weights():
     from src.systems.ts2vec import TS2VecSystem
 
     net = _small_ts2vec()
-    system = TS2VecSystem(net, loss=None, optimizer=None, n_train=1, seed=0, average_weights=True)
+    system = TS2VecSystem(net, loss=None, optimizer=None, average_weights=True)
     history = [torch.nn.utils.parameters_to_vector(net.parameters()).detach().clone()]
     for _ in range(3):
         with torch.no_grad():
@@ -413,7 +413,7 @@ def _small_tstcc(seed: int = 0):
                                 mlp_dim=8, dropout=0.0)
 
     loss = lambda *a: tstcc_loss(*a, temperature=0.2, tc_weight=1.0, cc_weight=0.7)  # noqa: E731
-    return TSTCCSystem(enc, loss, torch.optim.Adam, n_train=1, seed=seed, temporal_contrast=tc)
+    return TSTCCSystem(enc, loss, torch.optim.Adam, seed=seed, temporal_contrast=tc)
 
 
 def test_tstcc_context_ends_leave_k_targets_inside_each_series():
@@ -499,8 +499,8 @@ def _small_vae():
     def dec(out_channels, latent_dim):
         return GRUDecoder(out_channels, latent_dim, hidden_size=16, num_layers=1)
 
-    return VAESystem(enc, lambda *a: vae_loss(*a, beta=1.0), torch.optim.Adam, n_train=1,
-                     seed=0, decoder=dec)
+    return VAESystem(enc, lambda *a: vae_loss(*a, beta=1.0), torch.optim.Adam, seed=0,
+                     decoder=dec)
 
 
 def _sine_batch() -> SeriesBatch:

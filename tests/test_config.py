@@ -39,9 +39,11 @@ def test_model_config_composes_and_instantiates(name):
         instantiate(cfg.model.featurizer)
         return
     encoder = instantiate(cfg.model.encoder)(in_channels=3)
-    system = instantiate(cfg.model.system)(encoder=encoder, loss=instantiate(cfg.model.loss),
-                                           optimizer=instantiate(cfg.model.optimizer),
-                                           n_train=10, seed=0)
+    factory = instantiate(cfg.model.system)
+    data = {"n_train": 10}
+    system = factory(encoder=encoder, loss=instantiate(cfg.model.loss),
+                     optimizer=instantiate(cfg.model.optimizer),
+                     **{k: data[k] for k in factory.func.data_args})
     z = system(torch.randn(2, 50, 3), torch.tensor([50, 20]))
     assert z.shape == (2, cfg.model.encoder.out_dim)
     assert isinstance(system.configure_optimizers(), torch.optim.Optimizer)

@@ -565,30 +565,47 @@ def test_custom_configs(tmp_path, name):
 # ---------------------------------------------------------------- download command
 
 
-class _Response(io.BytesIO):
-    def __init__(self, body: bytes, length: int | None = None):
-        super().__init__(body)
-        self.headers = {"Content-Length": str(len(body) if length is None else length)}
-
-
 @pytest.fixture
 def server(monkeypatch):
-    """A fake internet: url -> body bytes (or (body, Content-Length)); records requests."""
-    import urllib.error
+    """A fake internet: an HTTP server on localhost that src.data.download's URLs point at.
+    url -> body bytes (or (body, Content-Length), or a list of those: one per request);
+    records the requests. Unknown pages: 404. Pooch's waits before a retry are skipped."""
+    import http.server
+    import threading
+    import time
 
     from src.data import download as dl
 
     pages, asked = {}, []
 
-    def fake_urlopen(request, timeout=None):
-        asked.append(request.full_url)
-        if request.full_url not in pages:
-            raise urllib.error.URLError(f"no route to {request.full_url}")
-        body = pages[request.full_url]
-        return _Response(*body) if isinstance(body, tuple) else _Response(body)
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            url = base + self.path
+            asked.append(url)
+            page = pages.get(url)
+            if isinstance(page, list):
+                page = page.pop(0) if len(page) > 1 else page[0]
+            if page is None:
+                return self.send_error(404)
+            body, length = page if isinstance(page, tuple) else (page, len(page))
+            self.send_response(200)
+            self.send_header("Content-Length", str(length))
+            self.end_headers()
+            self.wfile.write(body)
 
-    monkeypatch.setattr(dl, "urlopen", fake_urlopen)
-    return pages, asked
+        def log_message(self, *args):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    base = f"http://127.0.0.1:{httpd.server_port}"
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    for name in ("FIGSHARE", "UCI_FILE", "UCI_ZIP", "BOREAL_ZIP"):
+        monkeypatch.setattr(dl, name, f"{base}/{getattr(dl, name).removeprefix('https://')}")
+    monkeypatch.setenv("no_proxy", "127.0.0.1")
+    monkeypatch.setattr(time, "sleep", lambda s: None)
+    yield pages, asked
+    httpd.shutdown()
+    httpd.server_close()
 
 
 def _zip(members: dict[str, bytes]) -> bytes:
@@ -667,3 +684,32 @@ def test_download_borealtc_takes_the_data_folder_of_the_repository_zip(tmp_path,
     root = download("borealtc", tmp_path / "b")
     assert sorted(p.name for p in root.iterdir()) == sorted(CLASSES)
     assert (root / "ICE" / "pro_00.csv").is_file()
+
+
+def test_download_retries_a_broken_transfer(tmp_path, server):
+    from src.data.download import ARTICLES, FIGSHARE, download
+
+    src = tmp_path / "src"
+    write_published(src, "qcat_std_zero_padded_speed_66", dict.fromkeys(["training", "val", "test"], 3), c=22)
+    url = FIGSHARE.format(*ARTICLES[("qcat6", "fixed")])
+    server[0][url] = [(b"PK short", 1000), _zip({p.name: p.read_bytes() for p in src.iterdir()})]
+    root = download("qcat6", tmp_path / "data")
+    assert server[1] == [url, url] and len(list(root.iterdir())) == 3
+
+
+def test_download_without_network_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    import socket
+
+    from src.data import download as dl
+
+    with socket.socket() as s:  # a port that nobody listens on once the socket is closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setattr(dl, "FIGSHARE", f"http://127.0.0.1:{port}/{{}}?private_link={{}}")
+    monkeypatch.setattr(dl, "RETRIES", 0)
+    monkeypatch.setenv("no_proxy", "127.0.0.1")
+    assert dl.main(["qcat6", "--root", str(tmp_path / "q")]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].startswith(
+        f"error: qcat6 (fixed): every source failed: http://127.0.0.1:{port}/")
+    assert "Traceback" not in err and not (tmp_path / "q").exists()

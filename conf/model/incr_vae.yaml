@@ -8,6 +8,7 @@ defaults:
   - _self_
 
 name: incr_vae
+kind: learned          # trained by Lightning (src.kinds)
 
 loss:
   _target_: src.losses.vae.vae_loss
@@ -22,7 +23,8 @@ optimizer:
 
 system:
   _target_: src.systems.vae.VAESystem
-  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
+  seed: ${seed}
   decoder:
     _target_: src.models.vae.GRUDecoder
     _partial_: true      # the system adds out_channels and latent_dim from the encoder

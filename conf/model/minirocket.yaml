@@ -2,6 +2,7 @@
 # aeon 1.6 has no variable-length MiniRocket: unequal lengths are padded (or resampled) to the
 # longest train length, see src/models/featurizers.py.
 name: minirocket
+kind: featurizer       # fitted in one pass, transform() gives representations
 # Clusterability on the first 100 principal components (the paper's L): a full-covariance GMM
 # on hundreds or thousands of raw features is infeasible. Anomaly and SVM use every feature.
 cluster_dim: 100

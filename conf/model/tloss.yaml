@@ -10,6 +10,7 @@ defaults:
   - _self_
 
 name: tloss
+kind: learned          # trained by Lightning (src.kinds)
 
 loss:
   _target_: src.losses.triplet.triplet_loss
@@ -23,7 +24,8 @@ optimizer:
 
 system:
   _target_: src.systems.triplet.TripletSystem
-  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  _partial_: true        # src.build.build_system adds encoder, loss, optimizer, n_train
+  seed: ${seed}
   nn_enabled: false      # T-Loss has no nearest-neighbour positive (the bank stays unused)
   nn_p: 0.0
   nn_per_sample: false

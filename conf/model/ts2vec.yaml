@@ -10,6 +10,7 @@ defaults:
   - _self_
 
 name: ts2vec
+kind: learned          # trained by Lightning (src.kinds)
 
 loss:
   _target_: src.losses.ts2vec.hierarchical_contrastive_loss
@@ -25,5 +26,5 @@ optimizer:
 
 system:
   _target_: src.systems.ts2vec.TS2VecSystem
-  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
   average_weights: true  # the reference encodes with swa_utils.AveragedModel of the weights

@@ -6,6 +6,7 @@ defaults:
   - _self_
 
 name: tsrep
+kind: learned          # trained by Lightning (src.kinds)
 
 loss:
   _target_: src.losses.triplet.triplet_loss
@@ -28,7 +29,8 @@ bank:
 
 system:
   _target_: src.systems.triplet.TripletSystem
-  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  _partial_: true        # src.build.build_system adds encoder, loss, optimizer, n_train
+  seed: ${seed}
   nn_enabled: ${model.bank.enabled}
   nn_p: ${model.bank.p}
   nn_per_sample: ${model.bank.per_sample}

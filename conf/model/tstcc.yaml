@@ -12,6 +12,7 @@ defaults:
   - _self_
 
 name: tstcc
+kind: learned          # trained by Lightning (src.kinds)
 
 loss:
   _target_: src.losses.tstcc.tstcc_loss
@@ -29,7 +30,8 @@ optimizer:
 
 system:
   _target_: src.systems.tstcc.TSTCCSystem
-  _partial_: true        # train.py adds encoder, loss, optimizer, n_train, seed
+  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
+  seed: ${seed}
   temporal_contrast:
     _target_: src.models.tstcc.TemporalContrast
     _partial_: true      # the system adds channels = encoder.out_dim

@@ -126,11 +126,11 @@ class SeriesDataModule(L.LightningDataModule):
                           collate_fn=self._train_collate)
 
     def state_dict(self) -> dict[str, Any]:
-        """The position in the batch order (global step) and the standardisation stats (C,)
-        as float64 tensors (full precision: from_run and src.encode standardise with them)."""
+        """The position in the batch order (global step), the channel count and the
+        standardisation stats (C,) as float64 tensors (full precision: from_run and src.encode standardise with them)."""
         trainer = getattr(self, "trainer", None)
         return {"global_step": trainer.global_step if trainer is not None else 0,
-                "seed": self.seed,
+                "seed": self.seed, "n_channels": self.n_channels,
                 "mean": None if self.mean is None else torch.from_numpy(self.mean),
                 "std": None if self.std is None else torch.from_numpy(self.std)}
 

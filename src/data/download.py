@@ -1,24 +1,23 @@
 """`python -m src.data.download <name>`: fetch a dataset's public files into data/<name>/.
 
-Checks: the byte count against the server's Content-Length, the CRC of every zip member,
-the md5 of every file whose md5 is known (UCI), and that every expected file is there after
-unpacking. Does nothing for a dataset whose files are already present.
+Downloads with pooch (a progress bar, RETRIES retries of a failed transfer). Checks: the byte
+count against the server's Content-Length, the CRC of every zip member, the md5 of every file
+whose md5 is known (UCI), and that every expected file is there after unpacking. Does nothing
+for a dataset whose files are already present.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
+import http.client
 import os
-import shutil
 import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from urllib.request import Request, urlopen
 
-from tqdm import tqdm
+import pooch
 
 from src.data.borealtc import CLASSES as BOREAL_CLASSES
 from src.data.published import HAS_VAL_TEST, REPO, STEMS
@@ -45,6 +44,9 @@ ARTICLES = {
     ("qcat", "fixed"): (21280548, "26db47f3627a37ab1eab"),
     ("putany", "fixed"): (21280554, "6ca2330ecfa5e447c5d3"),
 }
+
+
+RETRIES = 2  # further tries of a transfer that failed (pooch waits 1 s, then 2 s)
 
 
 class DownloadError(RuntimeError):
@@ -90,41 +92,39 @@ DATASETS = (*STEMS, "uci_robot", "borealtc")
 
 
 def md5sum(path: Path) -> str:
-    h = hashlib.md5()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    return pooch.file_hash(str(path), alg="md5")
 
 
-def fetch(url: str, dest: Path, md5: str | None = None, size: int | None = None) -> Path:
-    """Stream `url` to `dest` with a progress bar; check the byte count and md5 if given."""
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    part = dest.with_name(dest.name + ".part")
-    h = hashlib.md5()
-    got = 0
+def fetch(url: str, folder: Path, name: str, md5: str | None = None) -> Path:
+    """Download `url` to folder/name with pooch (a progress bar, RETRIES retries), checking
+    the byte count against Content-Length and the md5 if given."""
+    pup = pooch.create(path=folder, base_url="", urls={name: url}, retry_if_failed=RETRIES,
+                       registry={name: None if md5 is None else f"md5:{md5}"})
+    downloader = pooch.HTTPDownloader(progressbar=True, chunk_size=1 << 16, timeout=60,
+                                      headers={"User-Agent": "tsrep-framework"})
     try:
-        with urlopen(Request(url, headers={"User-Agent": "tsrep-framework"}), timeout=60) as r:
-            length = r.headers.get("Content-Length")
-            total = int(length) if length else size
-            with open(part, "wb") as f, tqdm(total=total, unit="B", unit_scale=True,
-                                             desc=dest.name, leave=False) as bar:
-                for chunk in iter(lambda: r.read(1 << 16), b""):
-                    f.write(chunk)
-                    h.update(chunk)
-                    got += len(chunk)
-                    bar.update(len(chunk))
-        for what, expected in (("Content-Length", int(length) if length else None),
-                               ("expected size", size)):
-            if expected is not None and got != expected:
-                raise DownloadError(f"{url}: received {got} bytes, {what} is {expected}")
-        if md5 is not None and h.hexdigest() != md5:
-            raise DownloadError(f"{url}: md5 {h.hexdigest()} does not match the expected {md5}")
-    except BaseException:
-        part.unlink(missing_ok=True)
-        raise
-    os.replace(part, dest)
-    return dest
+        return Path(pup.fetch(name, downloader=downloader))
+    except ValueError as e:  # pooch: the hash does not match (the file is deleted)
+        raise DownloadError(f"{url}: {e}") from None
+    except OSError as e:  # requests' errors are OSErrors; a short body is one of them
+        short = _incomplete(e)
+        if short is None:
+            raise
+        raise DownloadError(f"{url}: received {short.partial} bytes, Content-Length is "
+                            f"{short.partial + short.expected}") from None
+
+
+def _incomplete(error: BaseException | None) -> http.client.IncompleteRead | None:
+    """The IncompleteRead (bytes read, bytes missing) that urllib3 raised under requests'
+    ConnectionError/ChunkedEncodingError, if that is why the download failed."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, http.client.IncompleteRead) and isinstance(error.partial, int):
+            return error
+        error = next((a for a in error.args if isinstance(a, BaseException)),
+                     error.__cause__ or error.__context__)
+    return None
 
 
 def _member_target(member: str, inside: str | None, wanted: set[str]) -> str | None:
@@ -142,24 +142,23 @@ def _member_target(member: str, inside: str | None, wanted: set[str]) -> str | N
 
 
 def unpack(archive: Path, root: Path, source: Source) -> list[str]:
-    """Extract the wanted members of a zip into root; zipfile checks each member's CRC."""
-    written = []
+    """Extract the wanted members of a zip into root with pooch.Unzip (zipfile checks each
+    member's CRC), by way of a folder beside the archive."""
     try:
         with zipfile.ZipFile(archive) as z:
-            for info in z.infolist():
-                target = _member_target(info.filename, source.inside, set(source.files))
-                if target is None:
-                    continue
-                dest = root / target
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                part = dest.with_name(dest.name + ".part")
-                with z.open(info) as src, open(part, "wb") as out:
-                    shutil.copyfileobj(src, out)
-                os.replace(part, dest)
-                written.append(target)
+            targets = {m: t for m in z.namelist()
+                       if (t := _member_target(m, source.inside, set(source.files)))}
+        if not targets:
+            return []
+        into = archive.with_name(archive.name + ".unzip")
+        pooch.Unzip(members=list(targets), extract_dir=str(into))(str(archive), "download", None)
     except zipfile.BadZipFile as e:
         raise DownloadError(f"{archive.name}: corrupt zip archive ({e})") from None
-    return written
+    for member, target in targets.items():
+        dest = root / target
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(into / member, dest)
+    return list(targets.values())
 
 
 def _check(root: Path, source: Source) -> None:
@@ -189,12 +188,17 @@ def download(name: str, root: str | Path | None = None, force: bool = False) -> 
     srcs = sources(name)
     root = Path(root) if root is not None else REPO / "data" / name
     created = not root.exists()
+    logger = pooch.get_logger()
+    level = logger.level
+    logger.setLevel("WARNING")  # pooch's "Downloading ..." and hash lines: this module speaks
     try:
         _download(srcs, root, force)
     except DownloadError:
         if created and root.is_dir() and not any(root.iterdir()):
             root.rmdir()  # leave no empty folder behind
         raise
+    finally:
+        logger.setLevel(level)
     return root
 
 
@@ -206,13 +210,12 @@ def _download(srcs: list[Source], root: Path, force: bool) -> None:
         errors = []
         for url, is_zip in source.urls:
             try:
-                if is_zip:
-                    with tempfile.TemporaryDirectory(dir=_mkdir(root)) as tmp:
-                        archive = fetch(url, Path(tmp) / "archive.zip")
-                        unpack(archive, root, source)
-                else:
-                    ((rel, md5),) = source.files.items()
-                    fetch(url, root / rel, md5=md5)
+                with tempfile.TemporaryDirectory(dir=_mkdir(root)) as tmp:
+                    if is_zip:
+                        unpack(fetch(url, Path(tmp), "archive.zip"), root, source)
+                    else:  # into tmp first: a failed --force download keeps the old file
+                        ((rel, md5),) = source.files.items()
+                        os.replace(fetch(url, Path(tmp), Path(rel).name, md5=md5), root / rel)
                 _check(root, source)
                 print(f"{source.label}: downloaded into {root}")
                 break

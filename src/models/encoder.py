@@ -118,10 +118,11 @@ class CausalCNNEncoder(nn.Module):
     def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
         return self.linear(masked_max_pool(self.features(x), lengths))
 
-    def per_timestep(self, x: Tensor) -> Tensor:
+    def per_timestep(self, x: Tensor, lengths: Tensor | None = None) -> Tensor:
         """Representation of every prefix: x (B, T, C) -> (B, T, out_dim).
 
-        Step t holds the representation of the series cut at t (running max, causal).
+        Step t holds the representation of the series cut at t (running max, causal), so the
+        lengths (B,) are not needed (accepted for the PerStepEncoder contract).
         """
         h = torch.cummax(self.features(x), dim=-1).values
         return self.linear(h.transpose(1, 2))

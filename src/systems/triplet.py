@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import lightning as L
 import torch
 from torch import Tensor, nn
 
@@ -13,10 +12,11 @@ from src.data.sampling_order import step_generator
 from src.models.bank import NNBank
 from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
+from src.systems.base import RepresentationSystem
 from src.systems.checks import require_finite
 
 
-class TripletSystem(L.LightningModule):
+class TripletSystem(RepresentationSystem):
     """Trains `encoder` on TripletViews with `loss(anchor, positive, negatives)`.
 
     Nearest-neighbour positive (paper §2.2): from epoch `nn_warmup_epochs` on, with
@@ -30,17 +30,16 @@ class TripletSystem(L.LightningModule):
     rank's own by default; `gather_negatives` gathers them from every rank, with gradients.
     """
 
+    data_args = ("n_train",)  # the NN bank holds one row per train series
+
     def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor, Tensor], Tensor],
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
                  bank_chunk_size: int, bank_search: str, length_buckets: int, seed: int,
                  gather_negatives: bool = False):
-        super().__init__()
+        super().__init__(encoder, loss, optimizer)
         if bank_mode not in ("epoch", "online"):
             raise ValueError(f"bank mode must be 'epoch' or 'online'; got {bank_mode!r}")
-        self.encoder = encoder
-        self.loss = loss
-        self.optimizer_factory = optimizer
         self.nn_enabled = nn_enabled
         self.nn_p = nn_p
         self.nn_per_sample = nn_per_sample
@@ -50,10 +49,6 @@ class TripletSystem(L.LightningModule):
         self.gather_negatives = gather_negatives
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
         self.seed = seed
-
-    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
-        """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
-        return self.encoder(x, lengths)
 
     def nn_active(self) -> bool:
         return self.nn_enabled and self.current_epoch >= self.nn_warmup_epochs
@@ -100,5 +95,3 @@ class TripletSystem(L.LightningModule):
         self.log("train/nn_fraction", replaced.float().mean(), batch_size=len(index))
         return loss
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(self.parameters())

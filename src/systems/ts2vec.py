@@ -4,31 +4,27 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
-import lightning as L
 import torch
 from torch import Tensor, nn
 
 from src.sampling.crops import CropPair
-from src.systems.checks import require_finite
+from src.systems.base import RepresentationSystem
 
 
-class TS2VecSystem(L.LightningModule):
+class TS2VecSystem(RepresentationSystem):
     """Trains `net` on CropPairs with `loss(z1, z2)` over the crops' common segment.
 
     average_weights True (the reference's torch.optim.swa_utils.AveragedModel): `encoder`, the
     module that is evaluated, holds the mean of the initial weights and the weights after every
-    optimiser step; False: `encoder` is `net` itself. n_train and seed are unused (contract).
+    optimiser step; False: `encoder` is `net` itself. The optimiser updates `net`.
     """
 
     def __init__(self, encoder: nn.Module, loss: Callable[[Tensor, Tensor], Tensor],
-                 optimizer: Callable[..., torch.optim.Optimizer], n_train: int, seed: int,
-                 average_weights: bool):
-        super().__init__()
+                 optimizer: Callable[..., torch.optim.Optimizer], average_weights: bool):
+        super().__init__(encoder, loss, optimizer)
         self.net = encoder
-        self.loss = loss
-        self.optimizer_factory = optimizer
         self.average_weights = average_weights
         if average_weights:
             self.encoder = copy.deepcopy(encoder).requires_grad_(False)
@@ -36,20 +32,10 @@ class TS2VecSystem(L.LightningModule):
         else:
             self.encoder = encoder
 
-    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
-        """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
-        return self.encoder(x, lengths)
-
     def compute_loss(self, views: CropPair) -> Tensor:
         z1 = self.net.per_timestep(views.x1, views.lengths1, views.keep1)
         z2 = self.net.per_timestep(views.x2, views.lengths2, views.keep2)
         return self.loss(*views.common(z1, z2))
-
-    def training_step(self, views: CropPair, batch_idx: int) -> Tensor:
-        loss = self.compute_loss(views)
-        require_finite(loss, self)
-        self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
-        return loss
 
     @torch.no_grad()
     def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
@@ -60,5 +46,5 @@ class TS2VecSystem(L.LightningModule):
         for avg, p in zip(self.encoder.parameters(), self.net.parameters(), strict=True):
             avg.lerp_(p, w)
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(self.net.parameters())
+    def trainable_parameters(self) -> Iterator[nn.Parameter]:
+        return self.net.parameters()

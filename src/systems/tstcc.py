@@ -6,17 +6,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import lightning as L
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from src.models.tstcc import TemporalContrast
 from src.sampling.crops import AugmentedPair
-from src.systems.checks import require_finite
+from src.systems.base import RepresentationSystem
 
 
-class TSTCCSystem(L.LightningModule):
+class TSTCCSystem(RepresentationSystem):
     """Trains a TSTCCEncoder on AugmentedPairs with
     `loss(preds_ws, targets_ws, preds_sw, targets_sw, proj_w, proj_s)`.
 
@@ -27,18 +26,11 @@ class TSTCCSystem(L.LightningModule):
     """
 
     def __init__(self, encoder: nn.Module, loss: Callable[..., Tensor],
-                 optimizer: Callable[..., torch.optim.Optimizer], n_train: int, seed: int,
+                 optimizer: Callable[..., torch.optim.Optimizer], seed: int,
                  temporal_contrast: Callable[..., TemporalContrast]):
-        super().__init__()
-        self.encoder = encoder
+        super().__init__(encoder, loss, optimizer)
         self.tc = temporal_contrast(channels=encoder.out_dim)
-        self.loss = loss
-        self.optimizer_factory = optimizer
         self.tc_generator = torch.Generator().manual_seed(seed + 2)
-
-    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
-        """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
-        return self.encoder(x, lengths)
 
     def context_ends(self, lengths: Tensor, k: int) -> Tensor:
         u = torch.rand((), generator=self.tc_generator).to(lengths.device)
@@ -55,15 +47,6 @@ class TSTCCSystem(L.LightningModule):
         preds_ws, targets_ws, proj_w = self.tc(h_w, h_s, self.context_ends(lengths, k), k)
         preds_sw, targets_sw, proj_s = self.tc(h_s, h_w, self.context_ends(lengths, k), k)
         return self.loss(preds_ws, targets_ws, preds_sw, targets_sw, proj_w, proj_s)
-
-    def training_step(self, views: AugmentedPair, batch_idx: int) -> Tensor:
-        loss = self.compute_loss(views)
-        require_finite(loss, self)
-        self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
-        return loss
-
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(self.parameters())
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["tc_generator"] = self.tc_generator.get_state()

@@ -4,35 +4,28 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import lightning as L
 import torch
 from torch import Tensor, nn
 
 from src.data.batch import SeriesBatch
 from src.losses.vae import kl_divergence, reconstruction_error
+from src.systems.base import RepresentationSystem
 from src.systems.checks import require_finite
 
 
-class VAESystem(L.LightningModule):
+class VAESystem(RepresentationSystem):
     """Trains `encoder` (with posterior(x, lengths) -> mean, log_var) and a decoder built as
     decoder(out_channels=encoder.in_channels, latent_dim=encoder.out_dim) on SeriesBatches
     with loss(x, x_hat, lengths, mean, log_var). The representation is the posterior mean.
-    n_train is unused; seed seeds the reparameterisation noise.
+    seed seeds the reparameterisation noise.
     """
 
     def __init__(self, encoder: nn.Module, loss: Callable[..., Tensor],
-                 optimizer: Callable[..., torch.optim.Optimizer], n_train: int, seed: int,
+                 optimizer: Callable[..., torch.optim.Optimizer], seed: int,
                  decoder: Callable[..., nn.Module]):
-        super().__init__()
-        self.encoder = encoder
+        super().__init__(encoder, loss, optimizer)
         self.decoder = decoder(out_channels=encoder.in_channels, latent_dim=encoder.out_dim)
-        self.loss = loss
-        self.optimizer_factory = optimizer
         self.noise_generator = torch.Generator().manual_seed(seed + 2)
-
-    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
-        """Instance representations (posterior means): x (B, T, C), lengths (B,) -> (B, L)."""
-        return self.encoder(x, lengths)
 
     def reconstruct(self, batch: SeriesBatch, sample: bool) -> tuple[Tensor, Tensor, Tensor]:
         """x_hat (B, T, C) from z ~ q(z | x) (sample) or z = mean, with the mean and log_var."""
@@ -54,9 +47,6 @@ class VAESystem(L.LightningModule):
                      batch_size=b)
             self.log("train/kl", kl_divergence(mean, log_var).mean(), batch_size=b)
         return loss
-
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(self.parameters())
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["noise_generator"] = self.noise_generator.get_state()

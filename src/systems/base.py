@@ -1,0 +1,60 @@
+"""The base of every trained system: a new method is its loss, its views and a config.
+
+A subclass sets up its own modules after `super().__init__(encoder, loss, optimizer)` and
+implements `compute_loss(views) -> scalar`; the base gives forward (the encoder's instance
+representations), the training step (loss, finite check, `train/loss`) and the optimiser.
+Data-dependent constructor arguments are declared in `data_args` (e.g. ("n_train",)) and
+given by src.build.build_system; everything else comes from the system's config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any, ClassVar
+
+import lightning as L
+import torch
+from torch import Tensor, nn
+
+from src.systems.checks import require_finite
+
+# What build_system can give a system besides encoder, loss and optimizer.
+DATA_ARGS = ("n_train",)
+
+
+class RepresentationSystem(L.LightningModule):
+    """encoder: the module evaluated downstream, forward(x (B, T, C), lengths (B,)) -> (B, L);
+    loss: the method's pure loss function; optimizer: a factory params -> Optimizer.
+
+    data_args: names from DATA_ARGS that this system's constructor takes (n_train: the
+    number of train series, for a bank of their representations)."""
+
+    data_args: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, encoder: nn.Module, loss: Callable[..., Tensor],
+                 optimizer: Callable[..., torch.optim.Optimizer]):
+        super().__init__()
+        self.encoder = encoder
+        self.loss = loss
+        self.optimizer_factory = optimizer
+
+    def forward(self, x: Tensor, lengths: Tensor) -> Tensor:
+        """Instance representations: x (B, T, C), lengths (B,) -> (B, L)."""
+        return self.encoder(x, lengths)
+
+    def compute_loss(self, views: Any) -> Tensor:
+        """The method's loss on one batch of views (scalar)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement compute_loss")
+
+    def training_step(self, views: Any, batch_idx: int) -> Tensor:
+        loss = self.compute_loss(views)
+        require_finite(loss, self)
+        self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
+        return loss
+
+    def trainable_parameters(self) -> Iterator[nn.Parameter]:
+        """What the optimiser updates (all parameters by default)."""
+        return self.parameters()
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return self.optimizer_factory(self.trainable_parameters())
