@@ -27,8 +27,8 @@ from torch import nn
 
 from src.data.series import SeriesSet, Splits, strip_trailing_nan
 from src.data.standardise import standardise, to_float32
+from src.run_dir import CONF
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 SAVE_FORMAT = "tsrep-api/1"
 
 # Constructor argument -> the config key it sets (None: keep the config's value).

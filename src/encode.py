@@ -33,8 +33,8 @@ from src.cli import exit_on_help
 from src.data.series import DataError, SeriesSet
 from src.io import check_output_path
 from src.models.contracts import PerStepEncoder
+from src.run_dir import CONF
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 OUTPUT_SUFFIXES = (".npy", ".parquet")
 ARGS: dict[str, Any] = {"run_dir": None, "input": None, "output": None, "per_timestep": False,
                         "batch_size": None, "device": "auto", "progress": True, "threads": None,

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 CHECKPOINT = "last.ckpt"
+# The configuration folder of the package (Hydra's config_path in src.train is "../conf").
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from src.kinds import PREDICTOR, is_learned, model_kind
-from src.run_dir import RunDir
+from src.run_dir import CONF, RunDir
 
 # conf/hydra/launcher/joblib.yaml shares its name with the plugin's schema on purpose (Hydra
 # then validates its keys); Hydra warns about that on every use.
@@ -273,7 +273,7 @@ def plan(overrides: list[str], config_dir: str | Path | None = None) -> list[Job
     from hydra.core.global_hydra import GlobalHydra
     from hydra.types import RunMode
 
-    config_dir = Path(config_dir or Path(__file__).resolve().parents[1] / "conf")
+    config_dir = Path(config_dir or CONF)
     with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
         loader = GlobalHydra.instance().config_loader()
         master = loader.load_configuration("config", overrides, run_mode=RunMode.MULTIRUN)

@@ -189,15 +189,20 @@ class MissingDataError(DataError, FileNotFoundError):
     """A dataset file is absent. The one-line message names the file and how to get it."""
 
 
-def resolve_class(set: SeriesSet, name: str | int) -> int:
+def class_index(class_names: list[str], name: str | int, source: str) -> int:
     """Index of the class called `name` (compared as a string, so YAML `2` matches "2").
 
-    Raises DataError listing the available classes when there is no such class.
+    Raises DataError naming `source` and listing the classes when there is no such class.
     """
-    names = [str(c) for c in set.class_names]
+    names = [str(c) for c in class_names]
     if str(name) not in names:
-        raise DataError(f"{set.source}: no class named {str(name)!r}; the classes are {names}")
+        raise DataError(f"{source}: no class named {str(name)!r}; the classes are {names}")
     return names.index(str(name))
+
+
+def resolve_class(set: SeriesSet, name: str | int) -> int:
+    """Index of the class called `name` in a set (class_index with the set as source)."""
+    return class_index(set.class_names, name, set.source)
 
 
 def check_min_length(set: SeriesSet, min_len: int) -> None:

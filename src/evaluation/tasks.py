@@ -16,7 +16,7 @@ from sklearn.metrics import accuracy_score
 from sklearn.model_selection import KFold
 from threadpoolctl import threadpool_limits
 
-from src.data.series import DataError, SeriesSet
+from src.data.series import SeriesSet, class_index, subset
 from src.evaluation import plots
 from src.evaluation.anomaly import detect_anomalies
 from src.evaluation.classify import classify
@@ -83,7 +83,7 @@ def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out
 
     nominal = _enabled(eval_cfg, "nominal_class")
     if nominal is not None:
-        k = _class_index(class_names, nominal)
+        k = class_index(class_names, nominal, "eval.nominal_class")
         try:
             result = detect_anomalies(z_train, y_train, z_test, y_test, k)
         except ValueError as e:  # DataError too: one nominal class in test, too few samples
@@ -148,8 +148,8 @@ def evaluate_predictor(predictor, train: SeriesSet, test: SeriesSet, eval_cfg: M
                          train.class_names, source=f"{train.source} + {test.source}")
         scores = []
         for fit_idx, score_idx in KFold(n_splits=10).split(np.arange(len(both))):
-            fold = predictor.clone().fit(_subset(both, fit_idx))
-            part = _subset(both, score_idx)
+            fold = predictor.clone().fit(subset(both, fit_idx))
+            part = subset(both, score_idx)
             scores.append(accuracy_score(part.labels, fold.predict(part)))
         metrics["classify/cv10_acc"] = float(np.mean(scores))
     if out_dir is not None or writer is not None:
@@ -164,18 +164,6 @@ def _reduce(z_train: np.ndarray, z_test: np.ndarray, dim: int | None, seed: int
         return z_train, z_test
     pca = PCA(n_components=min(dim, *z_train.shape), random_state=seed).fit(z_train)
     return pca.transform(z_train), pca.transform(z_test)
-
-
-def _class_index(class_names: list[str], name) -> int:
-    """Index of the class called `name`, compared as text (YAML `2` matches class "2")."""
-    names = [str(c) for c in class_names]
-    if str(name) not in names:
-        raise DataError(f"eval.nominal_class: no class named {str(name)!r}; the classes are {names}")
-    return names.index(str(name))
-
-
-def _subset(s: SeriesSet, idx: np.ndarray) -> SeriesSet:
-    return SeriesSet([s.series[i] for i in idx], s.labels[idx], s.class_names, s.source)
 
 
 def _emit(figures: dict, out_dir, writer, step: int) -> None:
