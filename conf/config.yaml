@@ -31,3 +31,8 @@ eval:
 # A fresh run refuses a run folder that already holds a run (resume=true continues it);
 # overwrite=true deletes that run's artefacts and trains anew.
 overwrite: false
+
+# The last partial batch of an epoch: kept when it holds >= 2 series (false, as the
+# reference's drop_last=False); true drops it (this project before issue 16). Under DDP
+# partial batches are always dropped (ranks stay in step).
+drop_last: false

@@ -71,7 +71,7 @@ LIMITS: dict[str, tuple[tuple[type, ...], float | None, float | None, bool]] = {
     "standardise": (_BOOL, None, None, False), "seed": (_INT, 0, None, False),
     "threads": (_INT, 1, None, False), "accelerator": (_STR, None, None, False),
 }
-CHOICES = {"bank_mode": ("epoch", "online")}
+CHOICES = {"bank_mode": ("epoch", "online", "previous_epoch")}
 
 
 def check_param(name: str, value: Any) -> None:

@@ -54,7 +54,9 @@ def build_datamodule(cfg: DictConfig, loader: Callable[[], Splits] | None = None
                           batch_size=cfg.dataset.batch_size,
                           eval_batch_size=cfg.dataset.eval_batch_size,
                           standardise=cfg.dataset.standardise, seed=cfg.seed,
-                          view_sampler=build_sampler(cfg))
+                          view_sampler=build_sampler(cfg),
+                          drop_last=bool(cfg.get("drop_last", False)),
+                          zero_padding=bool(cfg.dataset.get("zero_padding", False)))
     dm.setup("fit")
     return dm
 

@@ -14,7 +14,9 @@ loader:
   eval_split: ${..eval_split}
 batch_size: 8             # paper Table 9
 eval_batch_size: 64
-standardise: true
+standardise: false       # the published _std_ files are standardised already (as the reference uses them);
+                          # true re-standardises with train statistics
+zero_padding: false
 eval:
   nominal_class: "2"      # paper: class 2 is nominal
   classify: true

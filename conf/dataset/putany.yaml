@@ -4,8 +4,10 @@
 name: putany
 root: data/putany         # folder of the published .npz files
 # test: the hold-out test file (paper Table 4: 3443 / 1147; the val file is unused), as the
-# PUTany baselines do. val_test: the published val_test file (2296), which the reference
-# uses for anomaly detection and, with train, for the 10-fold CV.
+# PUTany baselines do: Table 6. val_test: the published val_test file (2296 = val + test),
+# which the reference uses for anomaly detection and, with train, for the 10-fold CV of
+# Table 7 (all 5739 series): run Table 7 with dataset.eval_split=val_test (docs/experiments.md).
+# The CV set is always train + this evaluation split (src.evaluation.classify).
 eval_split: test
 loader:
   _target_: src.data.published.load_published
@@ -15,7 +17,9 @@ loader:
   eval_split: ${..eval_split}
 batch_size: 256           # paper Table 9
 eval_batch_size: 512
-standardise: true
+standardise: false       # the published _std_ files are standardised already (as the reference uses them);
+                          # true re-standardises with train statistics
+zero_padding: false
 eval:
   nominal_class: "0"      # paper: class 0 is nominal
   classify: true

@@ -14,7 +14,9 @@ loader:
   eval_split: ${..eval_split}
 batch_size: 256           # paper Table 9
 eval_batch_size: 512
-standardise: true
+standardise: false       # the published _std_ files are standardised already (as the reference uses them);
+                          # true re-standardises with train statistics
+zero_padding: true        # trailing all-zero steps are padding: never in the statistics, kept at 0
 eval:
   nominal_class: "0"      # paper: class 0 is nominal
   classify: true

@@ -4,7 +4,9 @@
 name: qcat6_${.modality}
 root: data/qcat6          # folder of the published .npz files
 modality: force_imu       # force (channels 0-11) | imu (12-21) | force_imu (all 22)
-eval_split: val_test      # val_test: the val and test files together (paper Table 4: 384 / 96) | test
+# val_test: the published val_test file when the archive holds one (the reference's Qcat.py
+# reads it), else the val and test files together (paper Table 4: 384 / 96) | test
+eval_split: val_test
 loader:
   _target_: src.data.published.load_published
   _partial_: true
@@ -14,7 +16,9 @@ loader:
   eval_split: ${..eval_split}
 batch_size: 64            # paper Table 9
 eval_batch_size: 512
-standardise: true
+standardise: false       # the published _std_ files are standardised already (as the reference uses them);
+                          # true re-standardises with train statistics
+zero_padding: true        # trailing all-zero steps are padding: never in the statistics, kept at 0
 eval:
   nominal_class: "0"      # paper: class 0 is nominal
   classify: true

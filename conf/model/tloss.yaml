@@ -30,6 +30,7 @@ system:
   nn_p: 0.0
   nn_per_sample: false
   nn_warmup_epochs: 0
+  nn_warmup_rule: paper
   bank_mode: epoch
   bank_chunk_size: 65536
   bank_search: torch     # unused (no NN positive)

@@ -20,10 +20,14 @@ optimizer:
 
 bank:
   enabled: true          # false = the "w/o NN" ablation
-  mode: epoch            # epoch: re-encode the train set at each epoch end (paper); online: per-batch writes (reference)
+  # epoch: the train set re-encoded at each epoch end | online: positive-crop
+  # representations written batch by batch (the reference) | previous_epoch: those written
+  # during an epoch become the bank at its end
+  mode: epoch
   p: 0.6                 # Bernoulli probability of using the nearest neighbour
   per_sample: false      # false: one draw per batch (reference); true: one per sample
   warmup_epochs: 30
+  warmup: paper          # paper: NN from epoch index 30 (after 30 full epochs) | reference: from 29 (its epochs+1 >= 30)
   chunk_size: 65536      # bank rows per distance block (bounds search memory)
   search: faiss          # exact L1 search: faiss (CPU, 2-3x faster) | torch (cdist in chunks)
 
@@ -35,6 +39,7 @@ system:
   nn_p: ${model.bank.p}
   nn_per_sample: ${model.bank.per_sample}
   nn_warmup_epochs: ${model.bank.warmup_epochs}
+  nn_warmup_rule: ${model.bank.warmup}
   bank_mode: ${model.bank.mode}
   bank_chunk_size: ${model.bank.chunk_size}
   bank_search: ${model.bank.search}

@@ -47,16 +47,25 @@ class SeriesDataModule(L.LightningDataModule):
     Shuffling and view sampling are functions of (seed, epoch, batch) (see
     src.data.sampling_order), so a resumed run replays an uninterrupted one exactly; under
     DDP each rank draws its own batches of `batch_size`.
+
+    drop_last: False (default, as the reference) keeps an epoch's last partial batch when it
+    holds >= 2 series (a batch of one has no negatives); True drops it. Under DDP partial
+    batches are always dropped, so that every rank takes the same number of steps.
+    zero_padding: the series are zero-padded at the end (published fixed-length files):
+    trailing all-zero steps stay out of the statistics and stay zero when standardised.
     """
 
     def __init__(self, loader: Callable[[], Splits], batch_size: int, eval_batch_size: int,
                  seed: int, standardise: bool = True,
-                 view_sampler: Callable[..., Any] | None = None):
+                 view_sampler: Callable[..., Any] | None = None, drop_last: bool = False,
+                 zero_padding: bool = False):
         super().__init__()
         self.loader = loader
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size
         self.do_standardise = standardise
+        self.drop_last = drop_last
+        self.zero_padding = zero_padding
         self.view_sampler = view_sampler
         self.seed = seed
         self.batches: EpochBatches | None = None
@@ -70,9 +79,10 @@ class SeriesDataModule(L.LightningDataModule):
             return
         raw = self.loader()
         if self.do_standardise:
-            self.mean, self.std = channel_stats(raw.train)
-            raw = Splits(standardise(raw.train, self.mean, self.std),
-                         standardise(raw.test, self.mean, self.std), raw.skipped)
+            self.mean, self.std = channel_stats(raw.train, self.zero_padding)
+            raw = Splits(standardise(raw.train, self.mean, self.std, self.zero_padding),
+                         standardise(raw.test, self.mean, self.std, self.zero_padding),
+                         raw.skipped)
         else:  # float32 as standardise() returns; a value beyond its range is refused
             raw = Splits(to_float32(raw.train), to_float32(raw.test), raw.skipped)
         self.splits = raw
@@ -118,7 +128,9 @@ class SeriesDataModule(L.LightningDataModule):
         trainer = getattr(self, "trainer", None)
         rank = trainer.global_rank if trainer is not None else 0
         world = trainer.world_size if trainer is not None else 1
-        self.batches = EpochBatches(n, self.batch_size, drop_last=n > self.batch_size * world,
+        self.batches = EpochBatches(n, self.batch_size,
+                                    drop_last=(self.drop_last or world > 1)
+                                    and n > self.batch_size * world,
                                     seed=self.seed, rank=rank, world_size=world)
         if self._resume_step is not None:
             self.batches.resume_at(self._resume_step)

@@ -33,6 +33,9 @@ STEMS = {
 }
 # Datasets whose archive also holds `{stem}_val_test_set.npz`.
 HAS_VAL_TEST = {"qcat", "putany"}
+# Datasets whose val_test file the reference reads (Qcat.py runs QCAT-6 too) but whose
+# archive may lack it: the file when present, else the val and test files together.
+VAL_TEST_IF_PRESENT = {"qcat6"}
 # QCAT modalities: channel slices of the 22 published channels.
 MODALITIES = {"force": slice(0, 12), "imu": slice(12, 22), "force_imu": slice(0, 22)}
 QCAT_CHANNELS = 22
@@ -86,7 +89,8 @@ def load_published(dataset: str, eval_split: str, root: str | Path | None = None
     """Published train split and evaluation split of one of the paper's datasets.
 
     dataset:    manipulation | wmr | qcat6 | qcat | putany
-    eval_split: test | val_test. val_test is the published val_test file (qcat, putany) or
+    eval_split: test | val_test. val_test is the published val_test file (qcat, putany;
+                qcat6 when its archive holds one, as the reference's Qcat.py reads it) or
                 the val and test files together (the paper's Table 4 test counts).
     root:       folder of the .npz files; default data/<dataset>.
     variant:    fixed | varying (manipulation, wmr); others publish one variant.
@@ -109,7 +113,8 @@ def load_published(dataset: str, eval_split: str, root: str | Path | None = None
 
     if eval_split == "test":
         eval_parts = ["test"]
-    elif dataset in HAS_VAL_TEST:
+    elif dataset in HAS_VAL_TEST or (dataset in VAL_TEST_IF_PRESENT
+                                     and (root / f"{stem}_val_test_set.npz").is_file()):
         eval_parts = ["val_test"]
     else:
         eval_parts = ["val", "test"]

@@ -27,12 +27,16 @@ def step_generator(*keys: int) -> torch.Generator:
     return torch.Generator().manual_seed(derived_seed(*keys))
 
 
+MIN_BATCH = 2  # series per batch: the triplet loss draws its negatives from the others
+
+
 class EpochBatches(Sampler[list[tuple[int, int, int]]]):
     """Shuffled batches of `batch_size` train indices, the same on every run with this seed.
 
     With world_size ranks, each epoch's permutation is cut into world_size * batch_size
     blocks and rank r takes the r-th batch of each block (no index repeats within an epoch).
-    A ragged tail is dropped when drop_last (a batch of one series has no batch negatives).
+    A ragged tail is dropped when drop_last; otherwise it is the epoch's last batch when it
+    holds at least MIN_BATCH series (a batch of one series has no batch negatives).
     Each yielded item is (epoch, batch_in_epoch, train_index) per series, so the collate
     function knows which generator to use. Lightning calls set_epoch before every epoch.
     """
@@ -46,7 +50,9 @@ class EpochBatches(Sampler[list[tuple[int, int, int]]]):
 
     def __len__(self) -> int:
         per_round = self.batch_size * self.world_size
-        return self.n // per_round if self.drop_last else -(-self.n // per_round)
+        full, tail = divmod(self.n, per_round)
+        keep_tail = not self.drop_last and tail >= MIN_BATCH * self.world_size
+        return max(1, full + keep_tail)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch

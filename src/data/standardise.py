@@ -11,14 +11,24 @@ from src.data.series import DataError, SeriesSet
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-def channel_stats(train: SeriesSet) -> tuple[np.ndarray, np.ndarray]:
+def valid_length(x: np.ndarray) -> int:
+    """Steps of a (T, C) series before its trailing all-zero rows (zero end padding)."""
+    nonzero = np.flatnonzero((x != 0).any(axis=1))
+    return int(nonzero[-1]) + 1 if nonzero.size else 0
+
+
+def channel_stats(train: SeriesSet, zero_padding: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """float64 mean and std (C,) of each channel over every valid step of every train series.
+
+    zero_padding: the series are zero-padded at the end (published fixed-length files):
+    trailing all-zero steps are padding and left out of the statistics.
 
     A constant channel (std 0) gets std 1, with a warning naming it. A channel whose std is
     under 100 steps of its dtype's resolution at |mean| (std/|mean| < 100 eps: float64 holds
     1e8 + N(0, 1) well, float32 does not) is warned about: its values are quantised.
     """
-    allsteps = np.concatenate(train.series, axis=0).astype(np.float64)  # (sum T_i, C)
+    steps = [x[:valid_length(x)] for x in train.series] if zero_padding else train.series
+    allsteps = np.concatenate(steps, axis=0).astype(np.float64)  # (sum T_i, C)
     mean, std = allsteps.mean(0), allsteps.std(0)
     const = np.nonzero(std == 0)[0]
     if const.size:
@@ -51,9 +61,18 @@ def to_float32(s: SeriesSet) -> SeriesSet:
                      s.class_names, s.source, s.names)
 
 
-def standardise(s: SeriesSet, mean: np.ndarray, std: np.ndarray) -> SeriesSet:
+def standardise(s: SeriesSet, mean: np.ndarray, std: np.ndarray, zero_padding: bool = False
+                ) -> SeriesSet:
     """A copy of `s` with every channel mapped to (x - mean) / std (mean, std (C,)), computed
-    in float64 and cast to float32 (T_i, C) series (range-checked, see to_float32)."""
+    in float64 and cast to float32 (T_i, C) series (range-checked, see to_float32).
+    zero_padding: trailing all-zero steps are padding and stay exactly zero."""
     mean, std = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
-    return to_float32(SeriesSet([(x - mean) / std for x in s.series], s.labels, s.class_names,
-                                s.source, s.names))  # float32 x - float64 mean is float64
+
+    def one(x: np.ndarray) -> np.ndarray:
+        z = (x - mean) / std  # float32 x - float64 mean is float64
+        if zero_padding:
+            z[valid_length(x):] = 0.0
+        return z
+
+    return to_float32(SeriesSet([one(x) for x in s.series], s.labels, s.class_names,
+                                s.source, s.names))

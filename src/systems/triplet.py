@@ -15,6 +15,9 @@ from src.sampling.views import TripletViews
 from src.systems.base import RepresentationSystem
 from src.systems.checks import require_finite
 
+BANK_MODES = ("epoch", "online", "previous_epoch")
+WARMUP_RULES = ("paper", "reference")
+
 
 class TripletSystem(RepresentationSystem):
     """Trains `encoder` on TripletViews with `loss(anchor, positive, negatives)`.
@@ -36,10 +39,13 @@ class TripletSystem(RepresentationSystem):
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
                  bank_chunk_size: int, bank_search: str, length_buckets: int, seed: int,
-                 gather_negatives: bool = False):
+                 gather_negatives: bool = False, nn_warmup_rule: str = "paper"):
         super().__init__(encoder, loss, optimizer)
-        if bank_mode not in ("epoch", "online"):
-            raise ValueError(f"bank mode must be 'epoch' or 'online'; got {bank_mode!r}")
+        if bank_mode not in BANK_MODES:
+            raise ValueError(f"bank mode must be one of {BANK_MODES}; got {bank_mode!r}")
+        if nn_warmup_rule not in WARMUP_RULES:
+            raise ValueError(f"warm-up rule must be one of {WARMUP_RULES}; got "
+                             f"{nn_warmup_rule!r}")
         self.nn_enabled = nn_enabled
         self.nn_p = nn_p
         self.nn_per_sample = nn_per_sample
@@ -47,11 +53,21 @@ class TripletSystem(RepresentationSystem):
         self.bank_mode = bank_mode
         self.length_buckets = length_buckets
         self.gather_negatives = gather_negatives
+        self.nn_warmup_rule = nn_warmup_rule
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
+        # previous_epoch: this epoch's positive-crop representations, the bank at its end
+        self.staging = (NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
+                        if bank_mode == "previous_epoch" else None)
         self.seed = seed
 
+    @property
+    def nn_start_epoch(self) -> int:
+        """The first (0-based) epoch with the NN positive: warmup_epochs (paper: after that
+        many full epochs), or one earlier (reference: its loss gets epochs + 1 >= 30)."""
+        return self.nn_warmup_epochs - (self.nn_warmup_rule == "reference")
+
     def nn_active(self) -> bool:
-        return self.nn_enabled and self.current_epoch >= self.nn_warmup_epochs
+        return self.nn_enabled and self.current_epoch >= self.nn_start_epoch
 
     def nearest_positive(self, z_pos: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """Replace a Bernoulli(nn_p) selection of z_pos (B, L) rows by their bank neighbours.
@@ -75,8 +91,9 @@ class TripletSystem(RepresentationSystem):
         z_anc, z_pos, z_neg = views.split(z)
         index = views.batch.index
         replaced = torch.zeros(len(index), dtype=torch.bool)
-        if self.nn_enabled and self.bank_mode == "online":
-            self.bank.update(*gather_rows(self, index, z_pos.detach(), self.bank.values.shape[0]))
+        if self.nn_enabled and self.bank_mode != "epoch":  # online / previous_epoch writes
+            target = self.bank if self.staging is None else self.staging
+            target.update(*gather_rows(self, index, z_pos.detach(), target.values.shape[0]))
         if self.nn_active():
             z_pos, replaced = self.nearest_positive(z_pos, index)
         if self.gather_negatives and z_neg.ndim == 2 and self.trainer.world_size > 1:
