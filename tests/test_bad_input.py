@@ -862,7 +862,7 @@ CASES: list[Case] = [
     Case("api-batch-size-one", "api", api(lambda c: _tsrep(batch_size=1).fit(_x())),
          ("TSRep(batch_size=1): must be >= 2",), raises=ValueError),
     Case("api-bank-mode", "api", api(lambda c: _tsrep(bank_mode="x").fit(_x())),
-         ("TSRep(bank_mode='x'): choose one of ['epoch', 'online']",), raises=ValueError),
+         ("TSRep(bank_mode='x'): choose one of ['epoch', 'online', 'previous_epoch']",), raises=ValueError),
     Case("api-min-frac-above-max-frac", "api",
          api(lambda c: _tsrep(min_frac=0.8, max_frac=0.5).fit(_x())),
          ("TSRep(min_frac=0.8, max_frac=0.5): min_frac must not exceed max_frac",),

@@ -54,6 +54,6 @@ def test_tsrep_defaults_are_the_papers():
     assert (m.encoder.channels, m.encoder.depth, m.encoder.kernel_size) == (40, 10, 3)
     assert (m.encoder.reduced_size, m.encoder.out_dim, m.encoder.negative_slope) == (80, 100, 0.01)
     assert (m.sampler.min_frac, m.sampler.max_frac) == (0.3, 0.7)
-    assert (m.bank.p, m.bank.warmup_epochs, m.bank.mode, m.bank.per_sample) == (0.6, 30, "epoch", False)
+    assert (m.bank.p, m.bank.warmup_epochs, m.bank.mode, m.bank.per_sample) == (0.6, 30, "online", False)
     assert m.optimizer.lr == 1e-3 and list(m.optimizer.betas) == [0.9, 0.999]
     assert compose_cfg().trainer.max_steps == 2000

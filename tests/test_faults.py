@@ -77,14 +77,15 @@ def test_ddp_two_processes_share_the_single_process_bank(tmp_path):
     # 2 ranks x batch 8 -> 2 steps per epoch; 12 steps end on an epoch end (bank refreshed).
     res = subprocess.run(
         [sys.executable, "-m", "src.train", "trainer=ddp", "trainer.accelerator=cpu",
-         "trainer.devices=2", "trainer.max_steps=12", "model.bank.warmup_epochs=1",
+         "trainer.devices=2", "trainer.max_steps=12", "model.bank.mode=epoch",
+         "model.bank.warmup_epochs=1",
          "eval.after_train=false", "callbacks.clusterability.every_n_epochs=0", "threads=1",
          f"hydra.run.dir={run}"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["steps"] == 12 and metrics["epochs"] == 6
     ckpt = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
-    cfg = compose_cfg(["paths.output_dir=unused"])
+    cfg = compose_cfg(["paths.output_dir=unused", "model.bank.mode=epoch"])
     dm = build_datamodule(cfg)
     system = build_system(cfg, dm)
     system.load_state_dict(ckpt["state_dict"])

@@ -173,7 +173,10 @@ def test_qcat6_reads_the_val_test_file_when_the_archive_has_it(tmp_path):
 # --- the ledger itself ------------------------------------------------------------------------------
 
 def _ledger_rows() -> list[list[str]]:
-    lines = [line for line in LEDGER.read_text().splitlines() if line.startswith("|")]
+    text = LEDGER.read_text().splitlines()
+    start = next(i for i, line in enumerate(text) if line.startswith("|"))
+    end = next((i for i in range(start, len(text)) if not text[i].startswith("|")), len(text))
+    lines = text[start:end]  # the ledger: the first table (the measurements come after it)
     header = [c.strip() for c in lines[0].strip("|").split("|")]
     assert header == ["aspect", "paper", "reference code (file)", "our default", "option"]
     rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in lines[2:]]

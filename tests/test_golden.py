@@ -1,8 +1,12 @@
-"""Same seed, same config, same numbers: full default runs against values recorded before
-the issue-15 refactor (issue 15, "Behaviour stays exactly the same").
+"""Same seed, same config, same numbers: full default runs against recorded values. A code
+change that is meant to keep behaviour (a refactor) must keep them to every digit; a change
+of defaults re-records them, saying so in its commit.
 
-Recorded at commit e7f0e46 (`python -m src.train dataset=<name> threads=1`, full defaults:
-2000 steps) on an AMD EPYC with AVX2 (no AVX-512), torch 2.13.0+cpu, numpy 2.3.5,
+Recorded for the defaults of issue 16 (online NN bank, partial batches kept; the issue-15
+refactor had kept the values recorded at e7f0e46 to every digit), by
+`python -m src.train dataset=<name> threads=1` (full defaults: 2000 steps;
+basicmotions from the bank-mode sweep's `model.bank.mode=online` seed 0, the same config),
+on an AMD EPYC with AVX2 (no AVX-512), torch 2.13.0+cpu, numpy 2.3.5,
 scikit-learn 1.9.1, faiss-cpu 1.16.1, lightning 2.6.6. A float reduction order differs
 between CPU kinds and library versions, so on another machine a mismatch in the last digits
 is not by itself a regression: compare against a run of the previous commit there.
@@ -21,16 +25,16 @@ from tests.conftest import REPO
 
 RECORDED = {
     "basicmotions": {
-        "anomaly/auroc": 0.9633333333333334,
-        "anomaly/f1": 0.9310344827586207,
-        "anomaly/fpr95": 0.1,
-        "classify/acc": 0.975,
-        "cluster/dbi": 1.127524525744493,
-        "cluster/nmi": 0.5669125042808478,
-        "cluster/silhouette": 0.43265658617019653,
-        "cluster_test/dbi": 1.066832757475666,
-        "cluster_test/nmi": 0.466395378188293,
-        "cluster_test/silhouette": 0.28348439931869507,
+        "anomaly/auroc": 1.0,
+        "anomaly/f1": 0.9836065573770492,
+        "anomaly/fpr95": 0.0,
+        "classify/acc": 0.9,
+        "cluster/dbi": 1.0624074819020042,
+        "cluster/nmi": 0.6416670749775173,
+        "cluster/silhouette": 0.4573153555393219,
+        "cluster_test/dbi": 1.249575722407406,
+        "cluster_test/nmi": 0.7673564979967855,
+        "cluster_test/silhouette": 0.4690409302711487,
         "dataset": "basicmotions",
         "epochs": 400,
         "model": "tsrep",
@@ -41,18 +45,18 @@ RECORDED = {
         "steps": 2000
     },
     "japanesevowels": {
-        "anomaly/auroc": 0.9984774954800648,
-        "anomaly/f1": 0.9925925925925926,
+        "anomaly/auroc": 0.9999048434675041,
+        "anomaly/f1": 0.9985228951255539,
         "anomaly/fpr95": 0.0,
-        "classify/acc": 0.9621621621621622,
-        "cluster/dbi": 1.3704554947449215,
-        "cluster/nmi": 0.8528498683369165,
-        "cluster/silhouette": 0.2751486897468567,
-        "cluster_test/dbi": 1.480560225488077,
-        "cluster_test/nmi": 0.7608591942852502,
-        "cluster_test/silhouette": 0.23735599219799042,
+        "classify/acc": 0.9783783783783784,
+        "cluster/dbi": 1.097887040111034,
+        "cluster/nmi": 0.9309147655150566,
+        "cluster/silhouette": 0.38134926557540894,
+        "cluster_test/dbi": 1.2712507828829365,
+        "cluster_test/nmi": 0.863249795919187,
+        "cluster_test/silhouette": 0.307750940322876,
         "dataset": "japanesevowels",
-        "epochs": 500,
+        "epochs": 400,
         "model": "tsrep",
         "n_test": 370,
         "n_train": 270,

@@ -42,7 +42,8 @@ def _fit(overrides: list[str], steps: int):
 
 def test_nn_warmup_is_honoured_and_bank_holds_train_representations():
     # BasicMotions: 40 series, batch 8 -> 5 steps per epoch.
-    system, dm, rows = _fit(["model.bank.warmup_epochs=3", "model.bank.p=1.0"], steps=30)
+    system, dm, rows = _fit(["model.bank.mode=epoch", "model.bank.warmup_epochs=3",
+                             "model.bank.p=1.0"], steps=30)
     assert [f for e, f in rows if e < 3] == [0.0] * 15
     assert [f for e, f in rows if e >= 3] == [1.0] * 15
     from src.represent import encode_set

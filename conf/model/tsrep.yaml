@@ -20,10 +20,11 @@ optimizer:
 
 bank:
   enabled: true          # false = the "w/o NN" ablation
-  # epoch: the train set re-encoded at each epoch end | online: positive-crop
-  # representations written batch by batch (the reference) | previous_epoch: those written
-  # during an epoch become the bank at its end
-  mode: epoch
+  # online (default: the reference, and the best-scoring of the three in docs/fidelity.md):
+  # positive-crop representations written batch by batch | epoch: the train set re-encoded
+  # at each epoch end (the paper's wording) | previous_epoch: the crops written during an
+  # epoch become the bank at its end
+  mode: online
   p: 0.6                 # Bernoulli probability of using the nearest neighbour
   per_sample: false      # false: one draw per batch (reference); true: one per sample
   warmup_epochs: 30
