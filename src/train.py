@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -27,9 +26,6 @@ from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
 from src.scoring import evaluate_after_train, evaluate_run
 from src.sweep import SweepError, check_job_source, skip_finished
-
-log = logging.getLogger(__name__)
-
 
 
 def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int,
