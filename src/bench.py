@@ -1,8 +1,9 @@
 """Training-step and encoding benchmark against the reference formulation.
 
 `python -m src.bench [--quick] [--shapes qcat6,basicmotions,wmr_varying,japanesevowels]`
-prints one JSON object per line: per shape, then the machine's fp32 matmul GFLOP/s and the
-NN bank search times. The baseline, written here, computes what the reference implementation
+prints one JSON object per line: the machine (CPU model, ISA flags, oneDNN / MKL versions,
+threads: src.hardware.cpu_info; fp32 matmul GFLOP/s), then per shape, then the NN bank
+search times. The baseline, written here, computes what the reference implementation
 does: float64, symmetric padding then chopping, three encoder passes per step (anchor,
 positive, negatives), and one series at a time for varying-length batches. Same weights,
 same batches; warm-up steps excluded; median over steps. Each shape runs in its own process
@@ -26,6 +27,7 @@ import torch
 
 from src.data.batch import SeriesBatch, pad_series
 from src.data.series import SeriesSet
+from src.hardware import cpu_info
 from src.losses.triplet import triplet_loss
 from src.models.buckets import encode_bucketed
 from src.models.encoder import CausalCNNEncoder
@@ -165,7 +167,7 @@ def bench_shape(name: str, steps: int, warmup: int, gflops: float, bf16: bool = 
                      for rows in (range(0, b), range(b, 2 * b), range(2 * b, 3 * b))]
         ref_loss = float(triplet_loss(*ref_parts))
 
-    opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(enc.parameters(), lr=1e-3, foreach=True)  # as conf/model/tsrep.yaml
     ref_opt = torch.optim.Adam(ref.parameters(), lr=1e-3)
     ours = _median_time(lambda v: ours_step(enc, opt, v), views, warmup)
     base = _median_time(lambda v: baseline_step(ref, ref_opt, v, varying), views, warmup)
@@ -173,7 +175,7 @@ def bench_shape(name: str, steps: int, warmup: int, gflops: float, bf16: bool = 
     extra = {}
     if bf16:  # trainer.precision=bf16-mixed: the same step under CPU bf16 autocast
         bf_enc = paper_encoder(shape.series[0].shape[1])
-        bf_opt = torch.optim.Adam(bf_enc.parameters(), lr=1e-3)
+        bf_opt = torch.optim.Adam(bf_enc.parameters(), lr=1e-3, foreach=True)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             with torch.no_grad():
                 bf_loss = float(triplet_loss(*views[0].split(bf_enc(views[0].x, views[0].lengths))))
@@ -244,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.profile:
         shape = make_shape(args.profile)
         enc = paper_encoder(shape.series[0].shape[1])
-        opt = torch.optim.Adam(enc.parameters(), lr=1e-3)
+        opt = torch.optim.Adam(enc.parameters(), lr=1e-3, foreach=True)
         views = make_views(shape, 2)
         ours_step(enc, opt, views[0])
         with torch.autograd.profiler.profile() as prof:
@@ -259,7 +261,7 @@ def main(argv: list[str] | None = None) -> None:
             print(json.dumps(bench_shape(args.one, steps, warmup, args.gflops, args.bf16)))
         return
     gflops = matmul_gflops()
-    print(json.dumps({"shape": "machine", "matmul_fp32_gflops": round(gflops, 1),
+    print(json.dumps({"shape": "machine", **cpu_info(), "matmul_fp32_gflops": round(gflops, 1),
                       "threads": torch.get_num_threads()}), flush=True)
     for name in [*args.shapes.split(","), "bank"]:
         cmd = [sys.executable, "-m", "src.bench", "--one", name, "--gflops", str(gflops)]

@@ -26,6 +26,7 @@ from omegaconf import DictConfig
 from src.data.datamodule import SeriesDataModule
 from src.data.series import Splits
 from src.data.transforms import with_length
+from src.hardware import FP32, resolve_precision
 from src.systems.base import RepresentationSystem
 
 
@@ -106,8 +107,12 @@ def fit(cfg: DictConfig, system: L.LightningModule, dm: SeriesDataModule,
         callbacks: list[L.Callback], logger: Any, root_dir: str | Path,
         ckpt_path: str | Path | None = None, **trainer_args: Any) -> L.Trainer:
     """Fit `system` on `dm` with the Trainer of conf/trainer/ (plus trainer_args); resume
-    from ckpt_path when given, loaded with weights_only=True. Returns the trainer."""
+    from ckpt_path when given, loaded with weights_only=True. `trainer.precision=auto` is
+    resolved by src.hardware.resolve_precision (bf16-mixed on native-bf16 hardware, else
+    32-true). Returns the trainer."""
     quiet_lightning()
+    trainer_args.setdefault("precision", resolve_precision(
+        cfg.trainer.get("precision", FP32), cfg.trainer.get("accelerator")))
     trainer: L.Trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger,
                                      default_root_dir=str(root_dir), **trainer_args)
     trainer.fit(system, datamodule=dm, ckpt_path=None if ckpt_path is None else str(ckpt_path),

@@ -62,6 +62,8 @@ def check_config(cfg: DictConfig) -> None:
     _int(cfg, "threads", 1, "torch intra-op threads; null keeps torch's default",
          allow_none=True)
     _int(cfg, "dataset.eval_batch_size", 1, "series per encoding batch")
+    _int(cfg, "eval.svm_jobs", 1, "processes for the SVM grid", allow_none=True)
+    _int(cfg, "eval.svm_max_iter", 1, "libsvm iterations per fit", allow_none=True)
     if not trains(cfg):
         return
     _int(cfg, "dataset.batch_size", 2, "the triplet and contrastive losses draw their "
@@ -126,7 +128,8 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
     return []
 
 
-RESUME_ALLOWED = ("trainer.max_steps", "threads", "eval.after_train")
+RESUME_ALLOWED = ("trainer.max_steps", "threads", "eval.after_train", "eval.svm_jobs",
+                  "eval.svm_max_iter")
 
 
 def as_plain(value: Any) -> Any:

@@ -10,6 +10,8 @@ figures, the embedding projector).
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +51,8 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     `transform`, or a fitted predictor with only `predict` (DTWKNN: classification only).
     splits: the datamodule's (standardised) splits. `model.cluster_dim`, if set, is passed to
     evaluate_representations (PCA before clusterability). The TensorBoard step is metrics.json's
-    "steps" when present, else 0.
+    "steps" when present, else 0. metrics.json gets `eval_time_s` (encoding + every task) and
+    `metric_notes` ({metric: caveat}, e.g. SVM fits stopped at `eval.svm_max_iter`).
     """
     from torch.utils.tensorboard import SummaryWriter
 
@@ -60,7 +63,9 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     step = int(previous.get("steps") or 0)
     eval_cfg = cfg.dataset.eval
     skipped: dict[str, str] = {}
+    notes: dict[str, str] = {}
     metrics: dict[str, Any] = {}
+    start = time.perf_counter()
     if train.labels is None or test.labels is None:
         reason = "unlabelled data: the downstream tasks need labels"
         skipped = dict.fromkeys(sorted(required_keys(cfg) - set(BASE_KEYS)), reason)
@@ -79,21 +84,37 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
                     represent(representer, train, batch, kind), train.labels,
                     represent(representer, test, batch, kind), test.labels, train.class_names,
                     eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
-                    cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped)
+                    cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped, notes=notes,
+                    **svm_settings(cfg))
             for key, value in metrics.items():
                 if value is not None and np.isfinite(value):
                     writer.add_scalar(key, value, step)
         finally:
             writer.close()
-    return merge_metrics(metrics_path, metrics, skipped)
+    metrics["eval_time_s"] = round(time.perf_counter() - start, 3)
+    return merge_metrics(metrics_path, metrics, skipped, notes)
 
 
-def merge_metrics(path: Path, metrics: dict[str, Any], skipped: dict[str, str]
-                  ) -> dict[str, Any]:
+def svm_settings(cfg: DictConfig) -> dict[str, int]:
+    """The SVM grid's processes (`eval.svm_jobs`, null: `threads`, else the CPU count) and
+    libsvm's `eval.svm_max_iter` (null: src.evaluation.classify.MAX_ITER)."""
+    from src.evaluation.classify import MAX_ITER
+
+    ev = cfg.get("eval") or {}
+    jobs = ev.get("svm_jobs") or cfg.get("threads") or os.cpu_count() or 1
+    return {"svm_jobs": int(jobs), "svm_max_iter": int(ev.get("svm_max_iter") or MAX_ITER)}
+
+
+def merge_metrics(path: Path, metrics: dict[str, Any], skipped: dict[str, str],
+                  notes: dict[str, str] | None = None) -> dict[str, Any]:
     """Merge scores into metrics.json (atomically): `metrics` replace earlier values, and
     `skipped_metrics` maps every metric that could not be computed to its reason (a metric
-    scored now leaves it; a metric skipped now leaves the scores). Returns the result."""
+    scored now leaves it; a metric skipped now leaves the scores). `metric_notes` holds the
+    caveats of this scoring (replacing earlier ones). Returns the result."""
     current = read_metrics(path)
+    current.pop("metric_notes", None)
+    if notes:
+        current["metric_notes"] = dict(sorted(notes.items()))
     reasons = {k: v for k, v in (current.get("skipped_metrics") or {}).items()
                if k not in metrics}
     reasons.update(skipped)

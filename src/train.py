@@ -56,21 +56,24 @@ ENV_PACKAGES = ("torch", "lightning", "numpy", "scikit-learn", "faiss-cpu", "aeo
                 "hydra-core", "omegaconf", "tsrep-framework")
 
 
-def environment() -> dict[str, str | None]:
-    """Python, platform and the installed versions of ENV_PACKAGES (None: not installed).
+def environment() -> dict[str, Any]:
+    """Python, platform, the installed versions of ENV_PACKAGES (None: not installed) and
+    `machine`: the CPU, its ISA flags, oneDNN / MKL versions, threads (src.hardware.cpu_info).
 
     A seed fixes a run only together with these (and the thread count): a float reduction
     order or a library default that changes between versions is another trajectory."""
     import platform
     from importlib import metadata
 
-    env: dict[str, str | None] = {"python": platform.python_version(),
-                                  "platform": platform.platform()}
+    from src.hardware import cpu_info
+
+    env: dict[str, Any] = {"python": platform.python_version(), "platform": platform.platform()}
     for name in ENV_PACKAGES:
         try:
             env[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             env[name] = None
+    env["machine"] = cpu_info()
     return env
 
 
@@ -165,6 +168,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     scorers = [c for c in callbacks.values() if isinstance(c, ScoresTraining)]
     train_time = callbacks["timer"].time_elapsed("train") - sum(c.seconds for c in scorers)
     metrics = _base_metrics(cfg, dm, trainer.global_step, trainer.current_epoch, train_time)
+    metrics["precision"] = str(trainer.precision)  # trainer.precision=auto resolved
     skipped: dict[str, str] = {}
     for c in scorers:
         metrics.update(c.final)

@@ -55,3 +55,11 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+TIMES = ("eval_time_s", "train_time_s", "steps_per_s")
+
+
+def untimed(metrics: dict) -> dict:
+    """A metrics.json object without its wall-clock times (which differ between reruns)."""
+    return {k: v for k, v in metrics.items() if k not in TIMES}

@@ -23,7 +23,7 @@ from src.evaluation.anomaly import (
 from src.evaluation.classify import C_GRID, classify, fit_svm
 from src.evaluation.cluster import clusterability
 from src.evaluation.tasks import evaluate_representations
-from tests.conftest import REPO, compose_cfg
+from tests.conftest import REPO, compose_cfg, untimed
 
 EVAL_ALL = {"nominal_class": "a", "classify": True, "cv10": True}
 
@@ -153,8 +153,41 @@ def test_svm_subsamples_large_training_sets_stratified(monkeypatch):
     monkeypatch.setattr(classify_mod, "MAX_SAMPLES", 60)
     z, y = _blobs(40, 3, 6, spread=6.0, seed=0)  # 120 > 60
     svm, info = fit_svm(z, y)
-    assert info == {"path": "grid", "C": svm.C, "n_fit": 60}
+    assert info == {"path": "grid", "C": svm.C, "n_fit": 60, "unconverged_C": []}
     assert svm.shape_fit_ == (60, 6)  # the best C was refit on the subsample
+
+
+@pytest.mark.parametrize("seed,spread", [(0, 0.5), (1, 1.0), (2, 2.0), (3, 0.2)])
+def test_grid_search_chooses_what_gridsearchcv_chooses(seed, spread):
+    """The hand-written grid (parallel folds, convergence recorded) is GridSearchCV's."""
+    from sklearn.model_selection import GridSearchCV
+
+    z, y = _blobs(12, 4, 8, spread=spread, seed=seed)
+    ref = GridSearchCV(classify_mod._svc(), {"C": list(C_GRID)}, cv=5).fit(z, y)
+    best, means, unconverged = classify_mod.grid_search_c(z, y, n_jobs=2)
+    assert best == ref.best_params_["C"]
+    np.testing.assert_allclose(means, ref.cv_results_["mean_test_score"])
+    assert unconverged == []
+
+
+def test_svm_fit_stopped_at_max_iter_is_recorded_not_hidden():
+    """C = inf on points that no margin separates (identical rows, different labels) stops
+    at max_iter; the info names that C, and the scoring writes it to metric_notes."""
+    z, y = _blobs(20, 3, 5, spread=4.0, seed=0)
+    z[::2] = z[0]  # 30 identical points of all three classes
+    svm, info = fit_svm(z, y, max_iter=2000)
+    assert info["path"] == "grid" and float(np.inf) in info["unconverged_C"]
+    assert info["C"] != np.inf  # the unconverged fit is not the grid's best
+    few = np.r_[0:4, 20:24, 40:44]  # 12 series, 4 per class: the hard-margin path
+    assert sorted(set(y[few])) == [0, 1, 2]
+    svm, info = fit_svm(z[few], y[few], max_iter=5)
+    assert info == {"path": "hard_margin", "C": np.inf, "n_fit": 12,
+                    "unconverged_C": [np.inf]}
+    notes: dict = {}
+    evaluate_representations(z, y, z, y, ["a", "b", "c"],
+                             {"nominal_class": None, "classify": True, "cv10": False}, seed=0,
+                             notes=notes, svm_max_iter=2000)
+    assert "max_iter=2000" in notes["classify/acc"] and "inf" in notes["classify/acc"]
 
 
 def test_classify_accuracy_and_cv10_on_separable_and_on_random_labels():
@@ -239,15 +272,16 @@ def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identicall
     metrics = json.loads((run / "metrics.json").read_text())
     assert json.loads(res.stdout) == metrics
     for key, value in trained.items():  # merged, not replaced
-        if not key.startswith("cluster/"):
+        if not key.startswith("cluster/") and key != "eval_time_s":
             assert metrics[key] == value, key
+    assert 0 < metrics["eval_time_s"] < 300
     assert metrics["cluster/nmi"] == pytest.approx(trained["cluster/nmi"])  # same protocol
     assert ALL_KEYS <= set(metrics) and "classify/cv10_acc" not in metrics  # cv10: false
     assert all(isinstance(metrics[k], float) for k in ALL_KEYS)
     for name in ("tsne.png", "anomaly_roc.png", "confusion_matrix.png"):
         assert (run / name).exists(), name
     assert (run / "tb" / "projector_config.pbtxt").exists()
-    assert evaluate_run(run) == metrics  # a rerun gives identical numbers
+    assert untimed(evaluate_run(run)) == untimed(metrics)  # a rerun: identical numbers
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -264,7 +298,7 @@ def test_featurizer_run_reruns_identically(tmp_path):
     first = evaluate_run(run)
     assert ALL_KEYS <= set(first) and first["model"] == "raw"
     assert first["classify/acc"] >= 0.85  # measured 0.925
-    assert evaluate_run(run) == first
+    assert untimed(evaluate_run(run)) == untimed(first)
 
 
 def test_dtw_knn_run_is_classification_only(tmp_path):
@@ -273,6 +307,6 @@ def test_dtw_knn_run_is_classification_only(tmp_path):
     run = _featurizer_run(tmp_path, "dtw_knn")
     metrics = evaluate_run(run, cfg=OmegaConf.merge(
         OmegaConf.load(run / ".hydra" / "config.yaml"), {"dataset": {"eval": {"cv10": True}}}))
-    assert set(metrics) == {"model", "steps", "classify/acc", "classify/cv10_acc"}
+    assert set(metrics) == {"model", "steps", "classify/acc", "classify/cv10_acc", "eval_time_s"}
     assert metrics["classify/acc"] >= 0.8
     assert (run / "confusion_matrix.png").exists() and not (run / "tsne.png").exists()

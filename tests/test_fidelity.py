@@ -52,7 +52,7 @@ def test_reference_experiment_sets_every_reference_choice():
     # the defaults are not the reference's where the ledger says they differ
     default = compose_cfg([])
     assert default.model.bank.warmup == "paper"
-    assert default.trainer.precision == "32-true"
+    assert default.trainer.precision == "auto"  # 32-true on CPUs without AMX (test_hardware)
 
 
 def test_reference_experiment_as_a_multirun():

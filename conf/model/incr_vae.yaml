@@ -18,6 +18,7 @@ loss:
 optimizer:
   _target_: torch.optim.Adam
   _partial_: true
+  foreach: true          # multi-tensor Adam: the for-loop one's values bit for bit, faster (docs/performance.md)
   lr: 1.0e-3
   betas: [0.9, 0.999]
 

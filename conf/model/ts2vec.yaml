@@ -21,6 +21,7 @@ loss:
 optimizer:
   _target_: torch.optim.AdamW
   _partial_: true
+  foreach: true          # multi-tensor Adam: the for-loop one's values bit for bit, faster (docs/performance.md)
   lr: 1.0e-3
   weight_decay: 0.01     # torch's AdamW default, as the reference
 

@@ -24,6 +24,7 @@ loss:
 optimizer:
   _target_: torch.optim.Adam
   _partial_: true
+  foreach: true          # multi-tensor Adam: the for-loop one's values bit for bit, faster (docs/performance.md)
   lr: 3.0e-4
   betas: [0.9, 0.99]
   weight_decay: 3.0e-4

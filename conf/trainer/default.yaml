@@ -2,7 +2,10 @@ _target_: lightning.pytorch.Trainer
 accelerator: auto
 devices: 1
 max_steps: 2000
-precision: 32-true             # bf16-mixed: bf16 autocast; 64-true: float64 as the reference
+# auto: bf16-mixed where the device has native bf16 (AMX-BF16 CPU, Ampere+ GPU), else
+# 32-true (src.hardware.resolve_precision; docs/performance.md). bf16-mixed: bf16 autocast
+# (4-11x slower on CPUs without AMX); 32-true; 64-true: float64 as the reference.
+precision: auto
 max_epochs: -1
 log_every_n_steps: 10
 enable_progress_bar: false     # src.callbacks.progress.StepProgress shows one bar over all steps

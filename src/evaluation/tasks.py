@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 from src.data.series import SeriesSet, class_index, subset
 from src.evaluation import plots
 from src.evaluation.anomaly import detect_anomalies
-from src.evaluation.classify import classify
+from src.evaluation.classify import MAX_ITER, classify
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +39,9 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
                              y_test: np.ndarray, class_names: list[str], eval_cfg: Mapping,
                              seed: int, out_dir: str | Path | None = None, writer=None,
                              step: int = 0, cluster_dim: int | None = None,
-                             skipped: dict[str, str] | None = None) -> dict[str, float]:
+                             skipped: dict[str, str] | None = None,
+                             notes: dict[str, str] | None = None, svm_jobs: int = 1,
+                             svm_max_iter: int = MAX_ITER) -> dict[str, float]:
     """Run clusterability (train and test), then anomaly detection and classification where
     eval_cfg enables them; return the flat metrics.
 
@@ -54,19 +56,22 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     computed (too few samples, one test class, ...); such a metric is absent from the result,
     never NaN. Train clusterability fits one component per class present in train, test
     clusterability one per class of the dataset.
+    notes: filled with {metric key: warning} for a metric computed with a caveat (SVM fits
+    that libsvm stopped at svm_max_iter). svm_jobs: processes for the SVM grid's 50 fits.
 
     BLAS and OpenMP run single-threaded here: the matrices are small (L x L covariances), and
     on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
     slower with 2 threads); one thread also makes the numbers independent of the machine.
     """
     skipped = {} if skipped is None else skipped
+    notes = {} if notes is None else notes
     with threadpool_limits(limits=1):
         return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir,
-                         writer, step, cluster_dim, skipped)
+                         writer, step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter)
 
 
 def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
-              step, cluster_dim, skipped) -> dict[str, float]:
+              step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter) -> dict[str, float]:
     from src.evaluation.cluster import clusterability
 
     y_train, y_test = np.asarray(y_train), np.asarray(y_test)
@@ -98,11 +103,17 @@ def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out
     if _enabled(eval_cfg, "classify"):
         cv10 = bool(_enabled(eval_cfg, "cv10"))
         try:
-            result = classify(z_train, y_train, z_test, y_test, cv10=cv10)
+            result = classify(z_train, y_train, z_test, y_test, cv10=cv10, n_jobs=svm_jobs,
+                              max_iter=svm_max_iter)
         except ValueError as e:  # e.g. fewer series than folds
             _skip(skipped, ["classify/acc"] + (["classify/cv10_acc"] if cv10 else []), e)
         else:
             log.info("SVM: %s", result.info)
+            if result.info["unconverged_C"]:
+                notes["classify/acc"] = (
+                    f"libsvm stopped at max_iter={svm_max_iter} without converging for C in "
+                    f"{result.info['unconverged_C']} (chosen C {result.info['C']})")
+                log.warning("classify/acc: %s", notes["classify/acc"])
             metrics.update(result.metrics())
             if out_dir is not None or writer is not None:
                 figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
