@@ -2,6 +2,8 @@
 PYTHON ?= python3
 VENV   ?= .venv
 TORCH  ?= torch==2.13.0
+# A GPU build: make install TORCH=torch==2.13.0 TORCH_INDEX=https://download.pytorch.org/whl/cu126
+TORCH_INDEX ?=
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
@@ -13,11 +15,11 @@ help:  ## list the targets
 $(STAMP): pyproject.toml Makefile
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install "$(TORCH)"
+	$(BIN)/pip install "$(TORCH)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/pip install -e ".[dev]"
 	touch $(STAMP)
 
-install: $(STAMP)  ## create .venv and install everything (TORCH=... picks the torch build; default CPU 2.13.0)
+install: $(STAMP)  ## create .venv and install everything (TORCH=... [TORCH_INDEX=url] picks the torch build; default CPU 2.13.0)
 
 train: $(STAMP)  ## train TS-Rep on the bundled default data (BasicMotions) and score it
 	$(BIN)/python -m src.train $(ARGS)

@@ -72,6 +72,12 @@ def cpu_info() -> dict[str, object]:
     return info
 
 
+def on_host(t: torch.Tensor) -> bool:
+    """Whether reading t's values in Python (bool(), int(), .item()) is free: t is in host
+    memory. On a GPU such a read waits for the device: the training step avoids them."""
+    return t.device.type == "cpu"
+
+
 def uses_gpu(accelerator: str | None) -> bool:
     """Whether a Trainer with this `trainer.accelerator` trains on a CUDA GPU."""
     accelerator = (accelerator or "auto").lower()

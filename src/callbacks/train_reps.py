@@ -16,7 +16,7 @@ def gather_rows(pl_module: L.LightningModule, index: torch.Tensor, z: torch.Tens
 
     Single process: returned as given. Collective under DDP: every rank must call it.
     """
-    if pl_module.trainer is None or pl_module.trainer.world_size == 1:
+    if pl_module._trainer is None or pl_module.trainer.world_size == 1:
         return index, z
     all_index = pl_module.all_gather(index).reshape(-1)
     all_z = pl_module.all_gather(z).reshape(-1, z.shape[-1])

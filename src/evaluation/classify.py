@@ -18,7 +18,9 @@ C_GRID = (1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0, np.inf)
 MAX_SAMPLES = 10_000
 # libsvm iterations per fit. The reference's 10^7 lets one C = inf fit on data that is not
 # separable (identical points, different labels) run ~100 s before it stops unconverged; at
-# 10^6 it stops 10x sooner, and such a fit is never the grid's best (docs/fidelity.md).
+# 10^6 it stops 10x sooner. Where such a fit is the grid's choice its accuracy depends on
+# max_iter (UCI, raw values: 0.479 at 10^7, 0.471 at 10^6; docs/fidelity.md): metric_notes
+# says so in metrics.json.
 MAX_ITER = 1_000_000
 
 

@@ -110,9 +110,12 @@ def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out
         else:
             log.info("SVM: %s", result.info)
             if result.info["unconverged_C"]:
+                chosen = result.info["C"] in result.info["unconverged_C"]
                 notes["classify/acc"] = (
                     f"libsvm stopped at max_iter={svm_max_iter} without converging for C in "
-                    f"{result.info['unconverged_C']} (chosen C {result.info['C']})")
+                    f"{result.info['unconverged_C']}; chosen C {result.info['C']}"
+                    + (" (not converged: the accuracy depends on eval.svm_max_iter)"
+                       if chosen else " (converged)"))
                 log.warning("classify/acc: %s", notes["classify/acc"])
             metrics.update(result.metrics())
             if out_dir is not None or writer is not None:

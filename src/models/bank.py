@@ -14,6 +14,8 @@ import logging
 import torch
 from torch import Tensor, nn
 
+from src import hardware
+
 SEARCHES = ("torch", "faiss")
 
 # faiss's loader logs each SIMD build it could not load (ModuleNotFoundError lines at INFO,
@@ -77,7 +79,7 @@ class NNBank(nn.Module):
         for lo in range(0, self.values.shape[0], self.chunk_size):
             hi = min(lo + self.chunk_size, self.values.shape[0])
             ok = allowed[lo:hi]
-            if not ok.any():
+            if hardware.on_host(ok) and not ok.any():  # a skip that would sync a GPU
                 continue
             d = torch.cdist(q, self.values[lo:hi], p=1.0)  # (Q, n)
             d.masked_fill_(~ok[None, :], float("inf"))

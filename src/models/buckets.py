@@ -35,13 +35,20 @@ def plan_buckets(lengths: Tensor, max_buckets: int) -> list[Tensor]:
     return best
 
 
-def encode_bucketed(encoder: nn.Module, x: Tensor, lengths: Tensor, max_buckets: int) -> Tensor:
-    """encoder(x, lengths) computed bucket by bucket: x (V, T, C), lengths (V,) -> (V, L)."""
+def encode_bucketed(encoder: nn.Module, x: Tensor, lengths: Tensor, max_buckets: int,
+                    host_lengths: Tensor | None = None) -> Tensor:
+    """encoder(x, lengths) computed bucket by bucket: x (V, T, C), lengths (V,) -> (V, L).
+
+    host_lengths: a CPU copy of lengths for planning the buckets (on a GPU, planning on
+    `lengths` itself would read them back to the host at every step)."""
     if max_buckets <= 1:
         return encoder(x, lengths)
-    buckets = plan_buckets(lengths, max_buckets)
+    plan = lengths if host_lengths is None else host_lengths
+    buckets = plan_buckets(plan, max_buckets)
     if len(buckets) == 1:
-        return encoder(x[:, : int(lengths.max())], lengths)
-    parts = [encoder(x[rows, : int(lengths[rows].max())], lengths[rows]) for rows in buckets]
+        return encoder(x[:, : int(plan.max())], lengths)
+    tops = [int(plan[rows].max()) for rows in buckets]
+    rows = [r.to(x.device, non_blocking=True) for r in buckets]
+    parts = [encoder(x[r, :top], lengths[r]) for r, top in zip(rows, tops)]
     out = torch.empty(x.shape[0], parts[0].shape[1], dtype=parts[0].dtype, device=x.device)
-    return out.index_put((torch.cat(buckets),), torch.cat(parts))
+    return out.index_put((torch.cat(rows),), torch.cat(parts))

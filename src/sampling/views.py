@@ -30,7 +30,9 @@ class TripletViews:
     positives, [2B, V) the negatives. source/start (V,) say where each crop was cut
     (source indexes the batch for anchors/positives/batch negatives and the training set for
     train-set negatives). per_anchor=False: B batch negatives, anchor i uses all j != i;
-    per_anchor=True: K negatives per anchor, rows 2B + i*K + k.
+    per_anchor=True: K negatives per anchor, rows 2B + i*K + k. host_lengths: a CPU copy
+    of lengths, kept when the views move to a GPU (RepresentationSystem's
+    transfer_batch_to_device), for the host-side planning of length buckets.
     """
 
     x: Tensor
@@ -39,6 +41,7 @@ class TripletViews:
     start: Tensor
     batch: SeriesBatch
     per_anchor: bool = False
+    host_lengths: Tensor | None = None
 
     @property
     def n_anchor(self) -> int:

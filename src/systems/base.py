@@ -52,6 +52,15 @@ class RepresentationSystem(L.LightningModule):
         self.log("train/loss", loss, prog_bar=True, batch_size=len(views.batch))
         return loss
 
+    def transfer_batch_to_device(self, batch: Any, device: torch.device, dataloader_idx: int
+                                 ) -> Any:
+        """Lightning's move to the device, keeping a CPU copy of a view batch's lengths
+        (`host_lengths`, read on the host to plan length buckets without a device sync)."""
+        moved = super().transfer_batch_to_device(batch, device, dataloader_idx)
+        if device.type != "cpu" and getattr(batch, "host_lengths", False) is None:
+            moved.host_lengths = batch.lengths  # the CPU tensor the collate made
+        return moved
+
     def trainable_parameters(self) -> Iterator[nn.Parameter]:
         """What the optimiser updates (all parameters by default)."""
         return self.parameters()

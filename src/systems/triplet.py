@@ -77,9 +77,10 @@ class TripletSystem(RepresentationSystem):
         b = z_pos.shape[0]
         generator = step_generator(self.seed, 2, self.global_step, self.global_rank)
         draws = torch.rand(b if self.nn_per_sample else 1, generator=generator)
-        pick = (draws < self.nn_p).expand(b).to(z_pos.device)
-        if not pick.any():
-            return z_pos, pick
+        pick = (draws < self.nn_p).expand(b)
+        if not pick.any():  # a CPU draw: no device sync
+            return z_pos, pick.to(z_pos.device)
+        pick = pick.to(z_pos.device, non_blocking=True)
         nearest = self.bank.nearest(z_pos, exclude=index)
         pick = pick & (nearest >= 0)
         replacement = self.bank.values[nearest.clamp(min=0)]  # a buffer: no gradient
@@ -87,10 +88,11 @@ class TripletSystem(RepresentationSystem):
 
     def compute_loss(self, views: TripletViews) -> tuple[Tensor, Tensor]:
         """Loss of one batch of views and the (B,) mask of NN-replaced positives."""
-        z = encode_bucketed(self.encoder, views.x, views.lengths, self.length_buckets)
+        z = encode_bucketed(self.encoder, views.x, views.lengths, self.length_buckets,
+                            views.host_lengths)
         z_anc, z_pos, z_neg = views.split(z)
         index = views.batch.index
-        replaced = torch.zeros(len(index), dtype=torch.bool)
+        replaced = torch.zeros(len(index), dtype=torch.bool, device=z.device)
         if self.nn_enabled and self.bank_mode != "epoch":  # online / previous_epoch writes
             target = self.bank if self.staging is None else self.staging
             target.update(*gather_rows(self, index, z_pos.detach(), target.values.shape[0]))
