@@ -27,7 +27,8 @@ LEDGER = REPO / "docs" / "fidelity.md"
 # --- experiment=reference: one switch ---------------------------------------------------------
 
 REFERENCE_CHOICES = {"model.bank.mode": "online", "model.bank.warmup": "reference",
-                     "drop_last": False, "trainer.precision": "64-true"}
+                     "drop_last": False, "trainer.precision": "64-true",
+                     "eval.svm_max_iter": 10_000_000}
 
 
 def _select(cfg, key):

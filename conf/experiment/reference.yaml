@@ -13,6 +13,8 @@ model:
 drop_last: false          # scikit_wrappers.py fit_encoder: DataLoader(drop_last=False)
 trainer:
   precision: 64-true      # scikit_wrappers.py: encoder.double(), float64 data
+eval:
+  svm_max_iter: 10000000  # tasks/classification.py: SVC(max_iter=10000000)
 
 report:
   metrics: [cluster/nmi, cluster/silhouette, cluster/dbi, anomaly/f1, anomaly/auroc,
