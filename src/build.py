@@ -90,9 +90,11 @@ def build_callbacks(cfg: DictConfig, skip: tuple[type, ...] = ()) -> dict[str, L
 
 
 # Lightning's notices that say nothing about a run of this package (one worker on purpose,
-# the GPU left unused on request, a logging interval longer than a tiny run, a deprecation).
+# the GPU left unused on request, a logging interval longer than a tiny run, a deprecation,
+# the system's own transfer_batch_to_device, which keeps host_lengths, taking precedence).
 QUIET = (".*does not have many workers.*", ".*GPU available but not used.*", ".*LeafSpec.*",
-         ".*smaller than the logging interval.*")
+         ".*smaller than the logging interval.*",
+         ".*overridden `transfer_batch_to_device` in `LightningModule`.*")
 
 
 def quiet_lightning() -> None:

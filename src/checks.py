@@ -73,6 +73,10 @@ def check_config(cfg: DictConfig) -> None:
     _real(cfg, "model.optimizer.lr", 0, None, "the learning rate", open_low=True)
     _real(cfg, "model.bank.p", 0, 1, "the probability of the nearest-neighbour positive")
     _int(cfg, "model.bank.warmup_epochs", 0, "epochs before the NN positive", allow_none=True)
+    _int(cfg, "model.bank.warmup_steps", 0, "steps before the NN positive; null: warmup_epochs",
+         allow_none=True)
+    _int(cfg, "model.bank.refresh_every_n_steps", 1, "steps between bank refreshes; null: at "
+         "epoch ends", allow_none=True)
     encoder = cfg.model.get("encoder") or {}
     for size in ENCODER_SIZES:
         if size in encoder:

@@ -30,11 +30,12 @@ def _fit(overrides: list[str], steps: int):
     dm = build_datamodule(cfg)
     system = build_system(cfg, dm)
     record = _Record()
-    from src.callbacks.bank import BankRefresh
+    from hydra.utils import instantiate
 
+    refresh = instantiate(cfg.callbacks.bank_refresh)  # with model.bank.refresh_every_n_steps
     trainer = L.Trainer(max_steps=steps, max_epochs=-1, logger=False, enable_progress_bar=False,
                         enable_checkpointing=False, enable_model_summary=False,
-                        callbacks=[BankRefresh(), record], num_sanity_val_steps=0,
+                        callbacks=[refresh, record], num_sanity_val_steps=0,
                         limit_val_batches=0)
     trainer.fit(system, datamodule=dm)
     return system, dm, record.rows

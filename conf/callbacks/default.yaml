@@ -4,6 +4,7 @@ clusterability:
   seed: ${seed}
 bank_refresh:
   _target_: src.callbacks.bank.BankRefresh
+  every_n_steps: ${oc.select:model.bank.refresh_every_n_steps,null}
 progress:
   _target_: src.callbacks.progress.StepProgress
   refresh_every: 10

@@ -30,6 +30,9 @@ bank:
   per_sample: false      # false: one draw per batch (reference); true: one per sample
   warmup_epochs: 30
   warmup: paper          # paper: NN from epoch index 30 (after 30 full epochs) | reference: from 29 (its epochs+1 >= 30)
+  # For data too large for epochs (an epoch of N / batch_size steps longer than max_steps):
+  warmup_steps: null     # an int: the NN positive from this global step on (replaces warmup_epochs)
+  refresh_every_n_steps: null  # epoch / previous_epoch banks: refresh every n steps, not at epoch ends
   chunk_size: 65536      # bank rows per distance block (bounds search memory)
   search: faiss          # exact L1 search: faiss (CPU, 2-3x faster) | torch (cdist in chunks)
 
@@ -42,6 +45,7 @@ system:
   nn_per_sample: ${model.bank.per_sample}
   nn_warmup_epochs: ${model.bank.warmup_epochs}
   nn_warmup_rule: ${model.bank.warmup}
+  nn_warmup_steps: ${model.bank.warmup_steps}
   bank_mode: ${model.bank.mode}
   bank_chunk_size: ${model.bank.chunk_size}
   bank_search: ${model.bank.search}

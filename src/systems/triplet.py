@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -14,6 +16,8 @@ from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
 from src.systems.base import RepresentationSystem
 from src.systems.checks import require_finite
+
+log = logging.getLogger(__name__)
 
 BANK_MODES = ("epoch", "online", "previous_epoch")
 WARMUP_RULES = ("paper", "reference")
@@ -39,7 +43,8 @@ class TripletSystem(RepresentationSystem):
                  optimizer: Callable[..., torch.optim.Optimizer], n_train: int, nn_enabled: bool,
                  nn_p: float, nn_per_sample: bool, nn_warmup_epochs: int, bank_mode: str,
                  bank_chunk_size: int, bank_search: str, length_buckets: int, seed: int,
-                 gather_negatives: bool = False, nn_warmup_rule: str = "paper"):
+                 gather_negatives: bool = False, nn_warmup_rule: str = "paper",
+                 nn_warmup_steps: int | None = None):
         super().__init__(encoder, loss, optimizer)
         if bank_mode not in BANK_MODES:
             raise ValueError(f"bank mode must be one of {BANK_MODES}; got {bank_mode!r}")
@@ -54,6 +59,10 @@ class TripletSystem(RepresentationSystem):
         self.length_buckets = length_buckets
         self.gather_negatives = gather_negatives
         self.nn_warmup_rule = nn_warmup_rule
+        if nn_warmup_steps is not None and nn_warmup_steps < 0:
+            raise ValueError(f"model.bank.warmup_steps must be >= 0 or null; got {nn_warmup_steps}")
+        self.nn_warmup_steps = nn_warmup_steps
+        self.nn_announced = False
         self.bank = NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
         # previous_epoch: this epoch's positive-crop representations, the bank at its end
         self.staging = (NNBank(n_train, encoder.out_dim, bank_chunk_size, bank_search)
@@ -67,7 +76,35 @@ class TripletSystem(RepresentationSystem):
         return self.nn_warmup_epochs - (self.nn_warmup_rule == "reference")
 
     def nn_active(self) -> bool:
-        return self.nn_enabled and self.current_epoch >= self.nn_start_epoch
+        """Whether this step may use the NN positive: from global step `nn_warmup_steps` when
+        set (for data too large for the epoch-based warm-up), else from `nn_start_epoch`."""
+        if not self.nn_enabled:
+            return False
+        if self.nn_warmup_steps is not None:
+            return self.global_step >= self.nn_warmup_steps
+        return self.current_epoch >= self.nn_start_epoch
+
+    def nn_start_step(self, steps_per_epoch: int) -> int:
+        """The first (0-based) global step of the NN positive."""
+        if self.nn_warmup_steps is not None:
+            return self.nn_warmup_steps
+        return self.nn_start_epoch * steps_per_epoch
+
+    def on_train_start(self) -> None:
+        """Warn when the NN positive would never start within trainer.max_steps."""
+        if not self.nn_enabled or self._trainer is None:
+            return
+        per_epoch = int(self.trainer.num_training_batches)
+        start, max_steps = self.nn_start_step(per_epoch), int(self.trainer.max_steps)
+        if max_steps > 0 and start >= max_steps:
+            how = (f"model.bank.warmup_steps={self.nn_warmup_steps}"
+                   if self.nn_warmup_steps is not None else
+                   f"model.bank.warmup_epochs={self.nn_warmup_epochs} x {per_epoch} steps per "
+                   "epoch")
+            warnings.warn(f"the nearest-neighbour positive starts at step {start} ({how}), "
+                          f"after trainer.max_steps={max_steps}: it will never be used. Set "
+                          "model.bank.warmup_steps (e.g. 30 % of max_steps) for data this "
+                          "large, or model.bank.enabled=false to say so", stacklevel=1)
 
     def nearest_positive(self, z_pos: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """Replace a Bernoulli(nn_p) selection of z_pos (B, L) rows by their bank neighbours.
@@ -97,6 +134,10 @@ class TripletSystem(RepresentationSystem):
             target = self.bank if self.staging is None else self.staging
             target.update(*gather_rows(self, index, z_pos.detach(), target.values.shape[0]))
         if self.nn_active():
+            if not self.nn_announced:
+                self.nn_announced = True
+                log.info("nearest-neighbour positive from step %d (epoch %d) on",
+                         self.global_step + 1, self.current_epoch)
             z_pos, replaced = self.nearest_positive(z_pos, index)
         if self.gather_negatives and z_neg.ndim == 2 and self.trainer.world_size > 1:
             from torch.distributed.nn.functional import all_gather
