@@ -8,7 +8,14 @@ import pytest
 
 import src.callbacks.bank as bank_mod
 from tests.conftest import compose_cfg
-from tests.test_train import _fit
+from tests.test_train import _fit as _fit_full
+
+SMALL = ["model.encoder.depth=2", "model.encoder.channels=8", "model.encoder.reduced_size=8",
+         "callbacks.clusterability.every_n_epochs=0"]  # the rules, not the encoder, are tested
+
+
+def _fit(overrides: list[str], steps: int):
+    return _fit_full([*SMALL, *overrides], steps)
 
 
 def test_warmup_steps_start_the_nn_positive_at_that_step():
