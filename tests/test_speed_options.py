@@ -36,4 +36,4 @@ def test_foreach_adam_equals_the_for_loop_adam_bit_for_bit(cls, kwargs):
             enc(x, torch.full((4,), 30)).square().sum().backward()
             opt.step()
         weights.append([p.detach().clone() for p in enc.parameters()])
-    assert all(torch.equal(a, b) for a, b in zip(*weights))
+    assert all(torch.equal(a, b) for a, b in zip(*weights, strict=True))

@@ -6,7 +6,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from joblib import Parallel, delayed
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
@@ -50,9 +49,9 @@ def grid_search_c(z: np.ndarray, y: np.ndarray, max_iter: int = MAX_ITER, n_jobs
     folds = list(StratifiedKFold(n_splits=5).split(z, y))
     jobs = [(c, f) for c in C_GRID for f in folds]
     out = Parallel(n_jobs=n_jobs)(delayed(_fold_score)(c, max_iter, z, y, *f) for c, f in jobs)
-    means = [float(np.mean([s for (s, _), (c2, _f) in zip(out, jobs) if c2 == c]))
+    means = [float(np.mean([s for (s, _), (c2, _f) in zip(out, jobs, strict=True) if c2 == c]))
              for c in C_GRID]
-    unconverged = sorted({c for (_, ok), (c, _f) in zip(out, jobs) if not ok})
+    unconverged = sorted({c for (_, ok), (c, _f) in zip(out, jobs, strict=True) if not ok})
     return C_GRID[int(np.argmax(means))], means, unconverged
 
 

@@ -49,6 +49,6 @@ def encode_bucketed(encoder: nn.Module, x: Tensor, lengths: Tensor, max_buckets:
         return encoder(x[:, : int(plan.max())], lengths)
     tops = [int(plan[rows].max()) for rows in buckets]
     rows = [r.to(x.device, non_blocking=True) for r in buckets]
-    parts = [encoder(x[r, :top], lengths[r]) for r, top in zip(rows, tops)]
+    parts = [encoder(x[r, :top], lengths[r]) for r, top in zip(rows, tops, strict=True)]
     out = torch.empty(x.shape[0], parts[0].shape[1], dtype=parts[0].dtype, device=x.device)
     return out.index_put((torch.cat(rows),), torch.cat(parts))
