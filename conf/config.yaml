@@ -22,6 +22,13 @@ resume: false
 # (src.sweep.check_source; docs/experiments.md, Resume).
 sweep_source_check: true
 
+# Run records (src.records; docs/experiments.md, "Run records and campaigns"): with
+# results=<campaign>, a job whose record is in <results_root>/<campaign>/runs.jsonl (same
+# overrides, seed, src/ + conf/ hash and library versions) is skipped, and a finished job
+# appends its record there. results_root: null = $TSREP_RESULTS_ROOT, else <repo>/results.
+results: null
+results_root: null
+
 checkpoint:
   every_n_steps: 500  # also saved at the end; 0 = only at the end
 

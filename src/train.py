@@ -21,6 +21,7 @@ from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
 from src.kinds import is_learned
+from src.records import code_version, record_job, skip_recorded
 from src.run_dir import RunDir
 from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
@@ -58,7 +59,8 @@ ENV_PACKAGES = ("torch", "lightning", "numpy", "scikit-learn", "faiss-cpu", "aeo
 
 def environment() -> dict[str, Any]:
     """Python, platform, the installed versions of ENV_PACKAGES (None: not installed) and
-    `machine`: the CPU, its ISA flags, oneDNN / MKL versions, threads (src.hardware.cpu_info).
+    `machine`: the CPU, its ISA flags, oneDNN / MKL versions, threads (src.hardware.cpu_info);
+    `code`: the commit and the src/ + conf/ hash (src.records.code_version).
 
     A seed fixes a run only together with these (and the thread count): a float reduction
     order or a library default that changes between versions is another trajectory."""
@@ -74,6 +76,7 @@ def environment() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             env[name] = None
     env["machine"] = cpu_info()
+    env["code"] = code_version()  # commit and src/ + conf/ hash (src.records)
     return env
 
 
@@ -209,6 +212,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     if skip_finished(cfg, run_dir):
+        record_job(cfg, run_dir)  # results=<campaign>: a finished run not yet recorded
+        return
+    if skip_recorded(cfg):
         return
     try:
         check_job_source(cfg)
@@ -222,6 +228,7 @@ def main(cfg: DictConfig) -> None:
     metrics = run(cfg, run_dir)
     if metrics:  # rank 0
         print(summary_line(run_dir, metrics))
+        record_job(cfg, run_dir)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ job:
       # seed groups runs of one configuration; paths and thread counts would only clutter
       # (a "/" in a value would even nest folders)
       exclude_keys: [seed, threads, dataset.root, dataset.path, dataset.test_path, sweep_source_check,
-                     overwrite]
+                     overwrite, results, results_root]
 callbacks:
   # every multirun: counts finished (skipped) jobs and records src/ + conf/ for the jobs'
   # source check; the experiments add their `require` keys to it
