@@ -1,9 +1,14 @@
-"""Tables of a multirun folder: `python -m src.report <folder> [--paper] [--metrics a,b/]`.
+"""Tables of a multirun folder or a campaign's records: `python -m src.report <folder>
+[--paper] [--metrics a,b/]`.
 
-Writes into the folder: report.md and report.csv (one row per configuration, its seeds
+<folder> is an outputs/ (multirun) folder, or results/<campaign> whose runs.jsonl (src.records)
+gives the runs; the same runs give the same tables either way. Writes into the folder: report.md and report.csv (one row per configuration, its seeds
 grouped: mean ± sample std (ddof 1) over the seeds with n, the best mean per column and
 dataset marked, a training-time column) and one bar plot per metric, report_<metric>.png.
-A configuration is a run's overrides (.hydra/overrides.yaml) without `seed`. The columns are
+A configuration is a run's overrides (.hydra/overrides.yaml) without `seed` and the keys of
+src.records.IDENTITY_IGNORED (threads, launcher, data paths), in sorted order. The report
+warns when one table mixes code versions (the src/ + conf/ hash), library versions, CPU
+models or thread counts, or a row holds one seed twice. The columns are
 the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric found;
 --metrics picks others (an entry ending in "/" takes every metric with that prefix).
 --paper adds the paper's published numbers (src/paper_numbers.py) for the paper's datasets.
@@ -15,6 +20,7 @@ import argparse
 import json
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +29,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from src import paper_numbers
+from src import paper_numbers, records
 from src.sweep import finished
 
 TIME = "train_time_s"
@@ -46,6 +52,9 @@ class Run:
     job_num: int | None
     report_metrics: list[str]
     finished: bool
+    environment: dict[str, Any] = field(default_factory=dict)  # environment.json, no code
+    code: dict[str, Any] = field(default_factory=dict)  # commit, dirty, source_hash
+    threads: int | None = None
 
 
 @dataclass
@@ -121,10 +130,7 @@ def _read_run(path: Path) -> Run:
     hydra = (_read_yaml(path / ".hydra" / "hydra.yaml") or {}).get("hydra", {})
     choices = {k: str(v) for k, v in (hydra.get("runtime", {}).get("choices") or {}).items()
                if v is not None and not k.startswith("hydra/")}
-    for o in overrides:  # a folder without hydra.yaml: the choices from the overrides
-        k, _, v = o.lstrip("+~").partition("=")
-        if k in ("ablation", "classification", "model", "dataset", "experiment"):
-            choices.setdefault(k, v)
+    _choices_from(overrides, choices)
     job = hydra.get("job", {}).get("num")
     config = _read_yaml(path / ".hydra" / "config.yaml") or {}
     report_metrics = list((config.get("report") or {}).get("metrics") or [])
@@ -134,28 +140,58 @@ def _read_run(path: Path) -> Run:
             done = finished(path)
         except Exception:  # a config this version cannot read: metrics.json decides
             pass
+    env: dict[str, Any] = {}
+    if (path / "environment.json").exists():
+        try:
+            env = json.loads((path / "environment.json").read_text())
+        except (OSError, ValueError):
+            env = {}
+    env = env if isinstance(env, dict) else {}
+    code = env.pop("code", None) or {}
     return Run(path, metrics, [str(o) for o in overrides], choices,
-               int(job) if isinstance(job, int) else None, report_metrics, done)
+               int(job) if isinstance(job, int) else None, report_metrics, done, env, code,
+               records.threads_of(config.get("threads"), env))
+
+
+def _choices_from(overrides: list[str], choices: dict[str, str]) -> dict[str, str]:
+    """Add the group choices the overrides name (for runs without hydra.yaml's choices)."""
+    for o in overrides:
+        k, _, v = o.lstrip("+~").partition("=")
+        if k in ("ablation", "classification", "model", "dataset", "experiment"):
+            choices.setdefault(k, v)
+    return choices
+
+
+def run_of_record(record: dict[str, Any], folder: Path) -> Run:
+    """A Run from a src.records record (normalised); its path is folder / record["run"]."""
+    overrides = [str(o) for o in record.get("overrides") or []]
+    choices = _choices_from(overrides, {k: str(v) for k, v in
+                                        (record.get("choices") or {}).items()})
+    job = record.get("job")
+    return Run(folder / str(record.get("run") or f"line{record.get('_line')}"),
+               dict(record["metrics"]), overrides, choices,
+               job if isinstance(job, int) else None,
+               [str(m) for m in record.get("report_metrics") or []], True,
+               dict(record.get("environment") or {}), dict(record.get("code") or {}),
+               record.get("threads"))
+
+
+def from_records(folder: str | Path) -> tuple[list[Run], list[str]]:
+    """The runs of folder/runs.jsonl (src.records) and the problems of its lines."""
+    folder = Path(folder)
+    found, problems = records.read_records(folder / records.RUNS_FILE)
+    return [run_of_record(r, folder) for r in found], problems
 
 
 def collect(folder: str | Path) -> list[Run]:
     """Every run folder under `folder` (a folder with metrics.json or .hydra/), outside
     hidden folders such as .submitit."""
-    folder = Path(folder)
-    found = {p.parent for p in folder.rglob("metrics.json")}
-    found |= {p.parent for p in folder.rglob(".hydra") if p.is_dir()}
-    runs = []
-    for path in sorted(found):
-        rel = path.relative_to(folder).parts
-        if any(part.startswith(".") for part in rel):
-            continue
-        runs.append(_read_run(path))
-    return runs
+    return [_read_run(path) for path in records.run_folders(folder)]
 
 
 def _seedless(run: Run, folder: Path) -> tuple[str, ...]:
     if run.overrides:
-        return tuple(o for o in run.overrides if o.lstrip("+~").partition("=")[0] != "seed")
+        return records.identity_overrides(run.overrides)
     rel = run.path.relative_to(folder)
     parent = rel.parent if re.fullmatch(r"seed-?\d+", rel.name) else rel
     return (str(parent),)
@@ -177,6 +213,64 @@ def group(runs: list[Run], folder: str | Path) -> list[Row]:
     for row in out:
         rest = [k for k in row.key if k not in common]
         row.label = ", ".join(rest) if rest else (", ".join(row.key) or ".")
+    return out
+
+
+def _code_of(run: Run) -> str:
+    code = run.code or {}
+    commit = code.get("commit")
+    commit_text = f"commit {commit}{'+dirty' if code.get('dirty') else ''}" if commit else ""
+    if code.get("source_hash"):
+        return f"{code['source_hash'][:10]}" + (f" ({commit_text})" if commit_text else "")
+    return f"{commit_text} (no source hash)" if commit_text else "unknown"
+
+
+def _libraries_of(run: Run, varying: list[str]) -> str:
+    libs = records.libraries(run.environment)
+    if not libs:
+        return "unknown"
+    return ", ".join(f"{k} {libs.get(k)}" for k in varying)
+
+
+# What one table must not mix silently: (name, value of a run).
+def _facets(runs: list[Run]) -> list[tuple[str, list[str]]]:
+    libs = [records.libraries(r.environment) for r in runs]
+    names = sorted({k for lib in libs for k in lib})
+    varying = [k for k in names if len({lib.get(k) for lib in libs if lib}) > 1]
+    return [
+        ("code versions (src/ + conf/ hash)", [_code_of(r) for r in runs]),
+        ("library versions", [_libraries_of(r, varying or names[:1]) for r in runs]),
+        ("CPU models", [str((r.environment.get("machine") or {}).get("cpu") or "unknown")
+                        for r in runs]),
+        ("thread counts", [str(r.threads) if r.threads is not None else "unknown"
+                           for r in runs]),
+    ]
+
+
+def mixing(rows: list[Row]) -> list[str]:
+    """Warnings for one table: each of code version, library versions, CPU model and thread
+    count that takes more than one value over its runs (with the runs of each value and the
+    rows that mix them), and rows holding one seed more than once."""
+    runs = [run for row in rows for run in row.runs]
+    owner = [row for row in rows for _ in row.runs]
+    out = []
+    for name, values in _facets(runs):
+        if len(set(values)) < 2:
+            continue
+        counts = pd.Series(values).value_counts(sort=False)
+        mixed = [row.label for row in rows
+                 if len({v for v, o in zip(values, owner, strict=True) if o is row}) > 1]
+        text = "; ".join(f"{v}: {n} runs" for v, n in counts.items())
+        where = (f"; rows mixing them: {', '.join(mixed[:5])}"
+                 + (f" and {len(mixed) - 5} more" if len(mixed) > 5 else "")) if mixed else \
+            "; each row has one (the rows differ)"
+        out.append(f"this table mixes {name}: {text}{where}")
+    for row in rows:
+        seeds = [r.metrics.get("seed") for r in row.runs]
+        twice = sorted({s for s in seeds if s is not None and seeds.count(s) > 1}, key=str)
+        if twice:
+            out.append(f"row {row.label} holds seed {', '.join(map(str, twice))} more than "
+                       "once (its mean counts each)")
     return out
 
 
@@ -237,7 +331,10 @@ def column_name(metric: str) -> str:
 
 
 def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
-                   runs: list[Run], paper: bool, stats: pd.DataFrame | None = None) -> None:
+                   runs: list[Run], paper: bool, stats: pd.DataFrame | None = None,
+                   warnings: list[str] | None = None, source: str | None = None) -> None:
+    """report.md: the table, what its cells are, warnings (mixing, unreadable record lines)
+    and the unfinished runs. source: where the runs come from, when not run folders."""
     stats = summary(rows, metrics) if stats is None else stats
     head = ["configuration", "dataset", "runs"]
     columns = [[r.label.replace("|", "\\|") for r in rows], [r.dataset for r in rows],
@@ -259,6 +356,10 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
     table = pd.DataFrame(dict(enumerate(columns)))
     table.columns = head  # "paper" repeats: one beside each metric
     lines = [f"# Report: {folder}", ""]
+    if source:
+        lines += [f"Runs from {source}.", ""]
+    for w in warnings or []:
+        lines += [f"**Warning:** {w}", ""]
     n_open = sum(not r.finished for r in runs)
     lines.append(f"{len(runs)} runs in {len(rows)} configurations; {n_open} not finished. "
                  "Cells: mean ± sample std (ddof 1) over seeds (n = seeds with the metric); "
@@ -372,13 +473,25 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
            ) -> list[Row]:
     """Write report.md, report.csv and the plots into `folder`; return the rows."""
     folder = Path(folder)
-    runs = collect(folder)
+    source, problems = None, []
+    if (folder / records.RUNS_FILE).is_file():
+        runs, problems = from_records(folder)
+        source = f"the records of {folder / records.RUNS_FILE}"
+        if not runs:
+            raise SystemExit(f"error: no readable record in {folder / records.RUNS_FILE}"
+                             + "".join(f"\n  {p}" for p in problems))
+    else:
+        runs = collect(folder)
     if not runs:
         raise SystemExit(f"error: no run folders (metrics.json or .hydra/) under {folder}")
     rows = group(runs, folder)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)
-    write_markdown(folder / "report.md", folder, rows, columns, runs, paper, stats)
+    notes = problems + mixing(rows)
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr, flush=True)
+    write_markdown(folder / "report.md", folder, rows, columns, runs, paper, stats, notes,
+                   source)
     write_csv(folder / "report.csv", rows, columns, paper, stats)
     write_plots(folder, rows, columns, paper, stats)
     return rows
@@ -386,7 +499,9 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m src.report", description=__doc__.split("\n")[0])
-    parser.add_argument("folder", type=Path, help="a multirun folder (outputs/multirun/<time>)")
+    parser.add_argument("folder", type=Path,
+                        help="a multirun folder (outputs/multirun/<time>) or a campaign's "
+                             "records folder (results/<campaign>, its runs.jsonl)")
     parser.add_argument("--paper", action="store_true",
                         help="put the paper's published numbers beside ours")
     parser.add_argument("--metrics", default=None,
