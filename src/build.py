@@ -57,7 +57,8 @@ def build_datamodule(cfg: DictConfig, loader: Callable[[], Splits] | None = None
                           standardise=cfg.dataset.standardise, seed=cfg.seed,
                           view_sampler=build_sampler(cfg),
                           drop_last=bool(cfg.get("drop_last", False)),
-                          zero_padding=bool(cfg.dataset.get("zero_padding", False)))
+                          zero_padding=bool(cfg.dataset.get("zero_padding", False)),
+                          num_workers=int(cfg.dataset.get("num_workers") or 0))
     dm.setup("fit")
     return dm
 

@@ -6,6 +6,7 @@ import lightning as L
 import numpy as np
 import torch
 
+from src.data.packed import PackedSeries
 from src.data.series import SeriesSet
 from src.represent import encode_set
 
@@ -49,9 +50,9 @@ def train_representations(trainer: L.Trainer, pl_module: L.LightningModule) -> n
     else:
         per_rank = -(-n // world)
         shard = (torch.arange(per_rank) * world + trainer.global_rank) % n  # pads by repeating
-        part = encode_set(pl_module.encoder,
-                          SeriesSet([train.series[i] for i in shard], None, [], train.source),
-                          dm.eval_batch_size)
+        mine = train.take(shard.numpy()) if isinstance(train, PackedSeries) else SeriesSet(
+            [train.series[i] for i in shard], None, [], train.source)  # packed: read lazily
+        part = encode_set(pl_module.encoder, mine, dm.eval_batch_size)
         device = pl_module.device
         index, rows = gather_rows(pl_module, shard.to(device), torch.from_numpy(part).to(device), n)
         if len(index) != n:

@@ -12,6 +12,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from src.data.batch import SeriesBatch, pad_series
+from src.data.packed import is_packed
+from src.data.packed import prepare as prepare_packed
 from src.data.sampling_order import EpochBatches, step_generator
 from src.data.series import DataError, SeriesSet, Splits
 from src.data.standardise import channel_stats, standardise, to_float32
@@ -53,13 +55,17 @@ class SeriesDataModule(L.LightningDataModule):
     batches are always dropped, so that every rank takes the same number of steps.
     zero_padding: the series are zero-padded at the end (published fixed-length files):
     trailing all-zero steps stay out of the statistics and stay zero when standardised.
+    A packed store's splits (dataset=packed, src.data.packed) stay on disk: statistics in
+    one streaming pass, each series standardised as a batch reads it, with the same numbers.
+    num_workers: DataLoader processes collating the training batches (0: in this process).
     """
 
     def __init__(self, loader: Callable[[], Splits], batch_size: int, eval_batch_size: int,
                  seed: int, standardise: bool = True,
                  view_sampler: Callable[..., Any] | None = None, drop_last: bool = False,
-                 zero_padding: bool = False):
+                 zero_padding: bool = False, num_workers: int = 0):
         super().__init__()
+        self.num_workers = num_workers
         self.loader = loader
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size
@@ -78,7 +84,10 @@ class SeriesDataModule(L.LightningDataModule):
         if self.splits is not None:
             return
         raw = self.loader()
-        if self.do_standardise:
+        if is_packed(raw):  # out-of-core: streaming statistics, standardised as read
+            raw, self.mean, self.std = prepare_packed(raw, self.do_standardise,
+                                                      self.zero_padding)
+        elif self.do_standardise:
             self.mean, self.std = channel_stats(raw.train, self.zero_padding)
             raw = Splits(standardise(raw.train, self.mean, self.std, self.zero_padding),
                          standardise(raw.test, self.mean, self.std, self.zero_padding),
@@ -135,7 +144,8 @@ class SeriesDataModule(L.LightningDataModule):
         if self._resume_step is not None:
             self.batches.resume_at(self._resume_step)
         return DataLoader(_Identity(n), batch_sampler=self.batches,
-                          collate_fn=self._train_collate)
+                          collate_fn=self._train_collate, num_workers=self.num_workers,
+                          persistent_workers=self.num_workers > 0)
 
     def state_dict(self) -> dict[str, Any]:
         """The position in the batch order (global step), the channel count and the

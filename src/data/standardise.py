@@ -30,20 +30,28 @@ def channel_stats(train: SeriesSet, zero_padding: bool = False) -> tuple[np.ndar
     steps = [x[:valid_length(x)] for x in train.series] if zero_padding else train.series
     allsteps = np.concatenate(steps, axis=0).astype(np.float64)  # (sum T_i, C)
     mean, std = allsteps.mean(0), allsteps.std(0)
-    const = np.nonzero(std == 0)[0]
-    if const.size:
-        warnings.warn(f"{train.source}: channels {const.tolist()} are constant in the train set; "
-                      "they are centred but not scaled", stacklevel=2)
-        std[const] = 1.0
     dtype = np.dtype(np.float32 if all(x.dtype == np.float32 for x in train.series)
                      else np.float64)
+    return checked_stats(mean, std, train.source, dtype)
+
+
+def checked_stats(mean: np.ndarray, std: np.ndarray, source: str, dtype: np.dtype
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """channel_stats' rules on a float64 mean and std (C,) of data stored as `dtype`: a
+    constant channel (std 0) gets std 1 with a warning; a channel quantised at its dtype's
+    resolution is warned about. Shared with the streaming statistics of src.data.packed."""
+    const = np.nonzero(std == 0)[0]
+    if const.size:
+        warnings.warn(f"{source}: channels {const.tolist()} are constant in the train set; "
+                      "they are centred but not scaled", stacklevel=3)
+        std[const] = 1.0
     coarse = np.nonzero(std < 100 * np.finfo(dtype).eps * np.abs(mean))[0]
     if coarse.size:
         c = int(coarse[0])
-        warnings.warn(f"{train.source}: channels {coarse.tolist()} vary by under 100 {dtype} "
+        warnings.warn(f"{source}: channels {coarse.tolist()} vary by under 100 {dtype} "
                       f"resolution steps around their mean (channel {c}: mean {mean[c]:.10g}, "
                       f"std {std[c]:.3g}); their values are quantised: pass float64 data or "
-                      "subtract the offset", stacklevel=2)
+                      "subtract the offset", stacklevel=3)
     return mean, std
 
 
@@ -51,12 +59,7 @@ def to_float32(s: SeriesSet) -> SeriesSet:
     """`s` with float32 series (T_i, C). A value beyond float32's finite range raises
     DataError naming the series, step, channel and value (never a silent inf)."""
     for i, x in enumerate(s.series):
-        big = np.abs(x) > FLOAT32_MAX
-        if big.any():
-            t, c = np.argwhere(big)[0]
-            raise DataError(f"{s.source}: series {s.name(i)} holds {x[t, c]:.6g} at step {t}, "
-                            f"channel {c}, beyond float32's range (+-{FLOAT32_MAX:.4g}); "
-                            "rescale that channel, or standardise it (dataset.standardise=true)")
+        check_float32(x, s.source, s.name(i))
     return SeriesSet([x.astype(np.float32, copy=False) for x in s.series], s.labels,
                      s.class_names, s.source, s.names)
 
@@ -67,12 +70,27 @@ def standardise(s: SeriesSet, mean: np.ndarray, std: np.ndarray, zero_padding: b
     in float64 and cast to float32 (T_i, C) series (range-checked, see to_float32).
     zero_padding: trailing all-zero steps are padding and stay exactly zero."""
     mean, std = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
+    return to_float32(SeriesSet([standardise_array(x, mean, std, zero_padding)
+                                 for x in s.series], s.labels, s.class_names, s.source, s.names))
 
-    def one(x: np.ndarray) -> np.ndarray:
-        z = (x - mean) / std  # float32 x - float64 mean is float64
-        if zero_padding:
-            z[valid_length(x):] = 0.0
-        return z
 
-    return to_float32(SeriesSet([one(x) for x in s.series], s.labels, s.class_names,
-                                s.source, s.names))
+def standardise_array(x: np.ndarray, mean: np.ndarray, std: np.ndarray,
+                      zero_padding: bool = False) -> np.ndarray:
+    """(x - mean) / std of one (T, C) series in float64 (mean, std float64 (C,)); with
+    zero_padding its trailing all-zero steps stay exactly zero. What standardise() does to
+    each series, and src.data.packed to each series it reads."""
+    z = (x - mean) / std  # float32 x - float64 mean is float64
+    if zero_padding:
+        z[valid_length(x):] = 0.0
+    return z
+
+
+def check_float32(x: np.ndarray, source: str, name: str) -> None:
+    """DataError naming the source, series, step, channel and value when a value of the
+    (T, C) series `x` lies beyond float32's finite range (never a silent inf)."""
+    big = np.abs(x) > FLOAT32_MAX
+    if big.any():
+        t, c = np.argwhere(big)[0]
+        raise DataError(f"{source}: series {name} holds {x[t, c]:.6g} at step {t}, "
+                        f"channel {c}, beyond float32's range (+-{FLOAT32_MAX:.4g}); "
+                        "rescale that channel, or standardise it (dataset.standardise=true)")

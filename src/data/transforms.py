@@ -25,6 +25,12 @@ def fixed_length(splits: Splits, mode: str | None) -> Splits:
         return splits
     if mode not in LENGTH_MODES:
         raise ValueError(f"dataset.length={mode!r}; choose one of {LENGTH_MODES}")
+    if not isinstance(splits.train, SeriesSet):
+        from src.data.series import DataError
+
+        raise DataError(f"{splits.train.source}: dataset.length={mode} needs the series in "
+                        "memory; pass it to src.data.pack instead (the store then holds the "
+                        "fixed-length series)")
     from src.data.standardise import channel_stats
     from src.models.featurizers import resample
 

@@ -1,0 +1,321 @@
+"""Pack any dataset into a memory-mapped ragged store (src.data.packed) for out-of-core
+training: `python -m src.data.pack <dataset overrides> output=<dir>`, e.g.
+
+    python -m src.data.pack dataset=basicmotions output=/data/bm_packed
+    python -m src.data.pack dataset=folder dataset.root=/logs output=/data/logs_packed
+    python -m src.train dataset=packed dataset.path=/data/logs_packed
+
+The dataset overrides compose conf/config.yaml's dataset group as src.train does (any
+loader: npz, folder, published, uci_robot, borealtc; `dataset.length` too). Other keys:
+output (required), overwrite=false (replace an existing store), dtype=float32|float64 (of
+the stored values; float32 rounds float64 input, with a warning saying by how much),
+progress=true. The store is written into a temporary sibling folder and moved into place
+with os.replace, so a killed pack never leaves a half store at `output`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import warnings
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from src.cli import exit_on_help
+from src.data.packed import FORMAT, MANIFEST, SPLITS, VERSION, stats_key, stream_stats
+from src.data.series import DataError, SeriesSet, Splits
+from src.data.standardise import FLOAT32_MAX
+
+ARGS: dict[str, Any] = {"output": None, "overwrite": False, "dtype": "float32",
+                        "progress": True}
+DTYPES = ("float32", "float64")
+
+
+@dataclass
+class SplitSource:
+    """What write_store writes for one split.
+
+    lengths:     (N,) int64 series lengths (>= 1).
+    blocks:      a function giving an iterable of (rows, C) numeric arrays, all the steps of
+                 all series in order (any block sizes: a block per series, or many series).
+    labels:      (N,) int64 codes into class_names, or None.
+    names:       N series names, or None (series named by their index).
+    """
+
+    lengths: np.ndarray
+    blocks: Callable[[], Iterable[np.ndarray]]
+    labels: np.ndarray | None
+    class_names: list[str]
+    names: Any
+    source: str
+
+    @classmethod
+    def of(cls, s: SeriesSet) -> SplitSource:
+        """A loader's (validated) set, or a packed store's split (repacking)."""
+        return cls(np.asarray(s.lengths, dtype=np.int64), lambda: iter(s.series),
+                   None if s.labels is None else np.asarray(s.labels, dtype=np.int64),
+                   list(s.class_names), s.names, s.source)
+
+
+def check_output(output: Path, overwrite: bool) -> None:
+    """DataError, before any data is read, when `output` cannot take a store: a file, or a
+    non-empty folder without overwrite=true, or (with it) one that is not a packed store."""
+    if output.is_file():
+        raise DataError(f"output {output} is a file; name a folder for the packed store")
+    if output.is_dir() and any(output.iterdir()):
+        if not overwrite:
+            raise DataError(f"output {output} exists and is not empty; pass overwrite=true to "
+                            "replace the packed store there, or name another folder")
+        if not (output / MANIFEST).is_file():
+            raise DataError(f"output {output} is a non-empty folder without {MANIFEST}: not a "
+                            "packed store, so overwrite=true does not delete it")
+
+
+def _write_split(folder: Path, src: SplitSource, channels: int, dtype: np.dtype,
+                 progress: bool, rounded: list[float]) -> dict[str, Any]:
+    """Write one split's files into `folder`; returns its manifest entry. Appends to
+    `rounded` the largest relative change of the float32 rounding (when any)."""
+    folder.mkdir(parents=True)
+    lengths = np.asarray(src.lengths, dtype=np.int64)
+    n = lengths.size
+    if n == 0:
+        raise DataError(f"{src.source}: no series")
+    if (lengths < 1).any():
+        i = int(np.flatnonzero(lengths < 1)[0])
+        raise DataError(f"{src.source}: series {_name(src, i)} is empty (length 0)")
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    total = int(offsets[-1])
+    values = np.lib.format.open_memmap(folder / "values.npy", mode="w+", dtype=dtype,
+                                       shape=(total, channels))
+    row, changed, biggest = 0, 0, 0.0
+    with tqdm(total=n, unit="series", desc=f"pack {folder.name}", disable=not progress,
+              dynamic_ncols=True, mininterval=0.5) as bar:
+        done = 0
+        for block in src.blocks():
+            block = np.asarray(block)
+            if block.ndim != 2 or block.shape[1] != channels:
+                raise DataError(f"{src.source}: a block of shape {block.shape} at series "
+                                f"{_name(src, _series_at(offsets, row))}; expected (steps, "
+                                f"{channels})")
+            if row + block.shape[0] > total:
+                raise DataError(f"{src.source}: more steps than the lengths say ({total})")
+            _check_block(block, src, offsets, row, dtype)
+            out = block.astype(dtype, copy=False)
+            if dtype == np.float32 and block.dtype != np.float32:
+                diff = out.astype(np.float64) != block
+                if diff.any():
+                    changed += int(diff.sum())
+                    rel = np.abs(out[diff] - block[diff]) / np.abs(block[diff])
+                    biggest = max(biggest, float(rel.max()))
+            values[row:row + block.shape[0]] = out
+            row += block.shape[0]
+            now = int(np.searchsorted(offsets, row, side="right")) - 1
+            bar.update(now - done)
+            done = now
+    if row != total:
+        raise DataError(f"{src.source}: {row} steps written; the lengths say {total}")
+    values.flush()
+    del values
+    np.save(folder / "offsets.npy", offsets)
+    if src.labels is not None:
+        labels = np.asarray(src.labels, dtype=np.int64)
+        if labels.shape != (n,):
+            raise DataError(f"{src.source}: {labels.size} labels for {n} series")
+        np.save(folder / "labels.npy", labels)
+    if src.names is not None:
+        np.save(folder / "names.npy", np.array([str(s).encode("utf-8") for s in src.names],
+                                               dtype=np.bytes_))
+    if changed:
+        rounded.append(biggest)
+    return {"n_series": n, "n_steps": total, "source": src.source,
+            "class_names": list(src.class_names), "labelled": src.labels is not None,
+            "named": src.names is not None,
+            "rounded_to_float32": changed}
+
+
+def _name(src: SplitSource, i: int) -> str:
+    return str(i) if src.names is None else str(src.names[i])
+
+
+def _series_at(offsets: np.ndarray, row: int) -> int:
+    return int(np.searchsorted(offsets, row, side="right")) - 1
+
+
+def _check_block(block: np.ndarray, src: SplitSource, offsets: np.ndarray, row: int,
+                 dtype: np.dtype) -> None:
+    """The in-memory path's value checks on a block starting at store row `row`: DataError
+    naming the series, step, channel and value for a non-finite value, or (float32) one
+    beyond float32's range."""
+    if not np.issubdtype(block.dtype, np.number):
+        raise DataError(f"{src.source}: series {_name(src, _series_at(offsets, row))} is not "
+                        f"numeric (dtype {block.dtype})")
+    for bad, what in ((~np.isfinite(block), "a non-finite value"),
+                      (np.abs(block) > FLOAT32_MAX if dtype == np.float32 else None,
+                       "beyond float32's range")):
+        if bad is None or not bad.any():
+            continue
+        r, c = np.argwhere(bad)[0]
+        i = _series_at(offsets, row + r)
+        t = row + r - int(offsets[i])
+        if what.startswith("a non"):
+            raise DataError(f"{src.source}: series {_name(src, i)} holds a non-finite value "
+                            f"{block[r, c]} at step {t}, channel {c} (trailing NaN padding "
+                            "is removed by the loaders; NaN inside a series is refused)")
+        raise DataError(f"{src.source}: series {_name(src, i)} holds {block[r, c]:.6g} at step "
+                        f"{t}, channel {c}, beyond float32's range (+-{FLOAT32_MAX:.4g}); "
+                        "pack with dtype=float64")
+
+
+def write_store(output: str | Path, splits: dict[str, SplitSource], channels: int,
+                dataset: dict[str, Any] | None = None, skipped: list[str] | None = None,
+                zero_padding: bool = False, dtype: str = "float32", overwrite: bool = False,
+                progress: bool = True) -> Path:
+    """Write a packed store (src.data.packed's layout) of `splits` ({"train", "test"} ->
+    SplitSource) to `output`, through a temporary sibling folder and os.replace.
+
+    The train statistics for `zero_padding` (the dataset's rule) are computed from the
+    written values (one streaming float64 pass) and stored in the manifest, so that no
+    training process (no DDP rank) has to read the whole train split for them.
+    dataset: the source dataset config, recorded in the manifest. Returns the store path.
+    """
+    output = Path(output).expanduser().absolute()
+    if dtype not in DTYPES:
+        raise DataError(f"dtype={dtype!r}: choose {' or '.join(DTYPES)}")
+    if sorted(splits) != sorted(SPLITS):
+        raise ValueError(f"splits {sorted(splits)}; write_store needs {list(SPLITS)}")
+    check_output(output, overwrite)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.parent / f".{output.name}.partial-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    rounded: list[float] = []
+    try:
+        entries = {name: _write_split(tmp / name, splits[name], channels, np.dtype(dtype),
+                                      progress, rounded) for name in SPLITS}
+        train = np.load(tmp / "train" / "values.npy", mmap_mode="r")
+        mean, std, count = stream_stats(train, np.load(tmp / "train" / "offsets.npy"),
+                                        zero_padding)
+        del train
+        entries["train"]["stats"] = {stats_key(zero_padding): {
+            "mean": mean.tolist(), "std": std.tolist(), "count": count}}
+        manifest = {"format": FORMAT, "version": VERSION, "channels": channels,
+                    "dtype": dtype, "splits": entries, "skipped": list(skipped or []),
+                    "dataset": dataset or {}}
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        if output.is_dir() and any(output.iterdir()):  # overwrite=true, checked above
+            old = output.parent / f".{output.name}.old-{os.getpid()}"
+            os.replace(output, old)
+            os.replace(tmp, output)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, output)  # onto an absent or empty folder
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if rounded:
+        warnings.warn(f"{output}: {sum(e['rounded_to_float32'] for e in entries.values())} "
+                      f"values were rounded to float32 (largest relative change "
+                      f"{max(rounded):.2g}); dtype=float64 keeps them exactly", stacklevel=2)
+    return output
+
+
+def pack_splits(splits: Splits, output: str | Path, **kwargs: Any) -> Path:
+    """write_store of a loader's Splits (see write_store for the keyword arguments)."""
+    return write_store(output, {"train": SplitSource.of(splits.train),
+                                "test": SplitSource.of(splits.test)},
+                       splits.train.n_channels, skipped=list(splits.skipped), **kwargs)
+
+
+# Settings of the source dataset config that conf/dataset/packed.yaml cannot know: printed
+# as overrides of the train command when they differ from packed.yaml's.
+CARRIED = ("batch_size", "eval_batch_size", "standardise", "zero_padding",
+           "eval.nominal_class", "eval.classify", "eval.cv10")
+
+
+def train_command(output: Path, dataset_cfg: Any) -> str:
+    """The src.train command for the store, with the source dataset's settings that differ
+    from conf/dataset/packed.yaml's."""
+    from omegaconf import OmegaConf
+
+    from src.run_dir import CONF
+
+    packed = OmegaConf.load(CONF / "dataset" / "packed.yaml")
+    parts = ["python -m src.train dataset=packed", f"dataset.path={output}"]
+    for key in CARRIED:
+        value = OmegaConf.select(dataset_cfg, key, default=CARRIED)
+        if value is not CARRIED and value != OmegaConf.select(packed, key, default=None):
+            shown = "null" if value is None else str(value).lower() if isinstance(
+                value, bool) else str(value)
+            parts.append(f"dataset.{key}={shown}")
+    return " ".join(parts)
+
+
+def parse_args(argv: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """(the pack keys over ARGS, the Hydra overrides of the dataset config)."""
+    from omegaconf import OmegaConf
+
+    bad = [a for a in argv if "=" not in a]
+    if bad:
+        raise DataError(f"arguments must be key=value (or Hydra overrides); got {bad}")
+    mine = [a for a in argv if a.split("=", 1)[0] in ARGS]
+    given = OmegaConf.to_container(OmegaConf.from_dotlist(mine))
+    args = {**ARGS, **given}
+    if args["output"] is None:
+        raise DataError("missing output=<folder>\nusage: python -m src.data.pack "
+                        "<dataset overrides, e.g. dataset=npz dataset.path=x.npz> output=<dir>")
+    for key in ("overwrite", "progress"):
+        if not isinstance(args[key], bool):
+            raise DataError(f"{key}={args[key]!r}: must be true or false")
+    if args["dtype"] not in DTYPES:
+        raise DataError(f"dtype={args['dtype']!r}: choose {' or '.join(DTYPES)}")
+    return args, [a for a in argv if a not in mine]
+
+
+def pack(argv: list[str]) -> tuple[Path, str]:
+    """Run the command: compose the dataset config, load it, write the store. Returns the
+    store path and the train command for it."""
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from src.data.transforms import with_length
+    from src.run_dir import CONF
+
+    args, overrides = parse_args(argv)
+    output = Path(str(args["output"])).expanduser().absolute()
+    check_output(output, bool(args["overwrite"]))
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
+    splits = loader()
+    out = pack_splits(splits, output, dataset=OmegaConf.to_container(cfg.dataset, resolve=True),
+                      zero_padding=bool(cfg.dataset.get("zero_padding", False)),
+                      dtype=args["dtype"], overwrite=bool(args["overwrite"]),
+                      progress=bool(args["progress"]))
+    return out, train_command(out, cfg.dataset)
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    exit_on_help(argv, __doc__)
+    try:
+        out, command = pack(argv)
+    except DataError as e:
+        raise SystemExit(f"error: {e}") from None
+    manifest = json.loads((out / MANIFEST).read_text())
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    counts = ", ".join(f"{s['n_series']} {name}" for name, s in manifest["splits"].items())
+    print(f"packed {counts} series ({manifest['channels']} channels, {manifest['dtype']}, "
+          f"{size / 2**20:.1f} MiB) -> {out}\ntrain on it: {command}")
+
+
+if __name__ == "__main__":
+    main()

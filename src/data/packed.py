@@ -1,0 +1,362 @@
+"""A packed ragged store read lazily: every step of every series of a split in one
+memory-mapped array, for data larger than memory (`dataset=packed dataset.path=<dir>`).
+
+Layout of a store (written by src.data.pack, atomically):
+
+    <dir>/manifest.json        format, version, channels, dtype, per split: n_series,
+                               n_steps, source, class_names, the train statistics
+    <dir>/<split>/values.npy   (sum_i T_i, C) float32 (or float64): all steps, series after series
+    <dir>/<split>/offsets.npy  (N + 1,) int64: series i is values[offsets[i]:offsets[i + 1]]
+    <dir>/<split>/labels.npy   (N,) int64 class codes into class_names (absent: unlabelled)
+    <dir>/<split>/names.npy    (N,) bytes (UTF-8) series names (absent: named by index)
+
+Each .npy file opens with np.load(mmap_mode="r"): nothing is read until a series is asked
+for, so a process holds only the pages it touches (the batches it draws, the chunk it
+encodes). PackedSeries is the SeriesSet of one split: len, lengths, labels, class_names,
+name(i), and `series[i]`, a (T_i, C) array read on demand (standardised on read once the
+DataModule knows the train statistics). The DataModule computes those statistics in one
+streaming float64 pass over the train split (PackedSeries.channel_stats), or takes them from
+the manifest where src.data.pack stored them.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from src.data.series import DataError, MissingDataError, Splits
+from src.data.standardise import check_float32, checked_stats, standardise_array
+
+FORMAT = "tsrep-packed"
+VERSION = 1
+MANIFEST = "manifest.json"
+SPLITS = ("train", "test")
+CHUNK_STEPS = 1 << 20  # rows per chunk of the streaming statistics (24 MiB of float32 x 6)
+
+
+def stats_key(zero_padding: bool) -> str:
+    """The manifest key of the train statistics computed with this zero_padding rule."""
+    return "zero_padding" if zero_padding else "all_steps"
+
+
+def read_manifest(path: str | Path) -> dict[str, Any]:
+    """The manifest of the store at `path`; MissingDataError / DataError naming the file
+    when it is absent, unreadable, or of another format or version."""
+    path = Path(path).expanduser()
+    file = path / MANIFEST
+    if not file.is_file():
+        raise MissingDataError(f"{file} not found: dataset.path must be a folder written by "
+                               "`python -m src.data.pack <dataset overrides> output=<dir>`")
+    try:
+        manifest = json.loads(file.read_text())
+    except (OSError, ValueError) as e:
+        raise DataError(f"{file}: not a readable manifest ({e})") from None
+    if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
+        raise DataError(f"{file}: format {manifest.get('format')!r} version "
+                        f"{manifest.get('version')!r}; this code reads {FORMAT!r} version "
+                        f"{VERSION}: pack the data again")
+    return manifest
+
+
+def stream_stats(values: np.ndarray, offsets: np.ndarray, zero_padding: bool = False,
+                 chunk_steps: int = CHUNK_STEPS) -> tuple[np.ndarray, np.ndarray, int]:
+    """float64 mean and std (C,) and the step count over the rows of `values` (S, C) in one
+    streaming pass of chunks of whole series (about chunk_steps rows each, read as float64),
+    combined with Chan et al.'s pairwise update; src.data.standardise.channel_stats' numbers
+    to ~1e-15 relative without holding the data. offsets (N + 1,): the series bounds.
+
+    zero_padding: each series' trailing all-zero steps are padding, left out (as
+    channel_stats does). Raw numbers: the constant-channel rule is left to checked_stats.
+    """
+    n_series = len(offsets) - 1
+    c = values.shape[1]
+    count, mean, m2 = 0, np.zeros(c), np.zeros(c)
+    lo = 0
+    while lo < n_series:
+        hi = int(np.searchsorted(offsets, offsets[lo] + chunk_steps, side="right")) - 1
+        hi = min(max(hi, lo + 1), n_series)
+        start = int(offsets[lo])
+        x = np.asarray(values[start:int(offsets[hi])], dtype=np.float64)
+        if zero_padding:
+            x = x[_valid_rows(x, np.asarray(offsets[lo:hi + 1]) - start)]
+        lo = hi
+        n_b = x.shape[0]
+        if n_b == 0:
+            continue
+        mean_b = x.mean(0)
+        m2_b = ((x - mean_b) ** 2).sum(0)
+        total = count + n_b
+        delta = mean_b - mean
+        mean = mean + delta * (n_b / total)
+        m2 = m2 + m2_b + delta ** 2 * (count * n_b / total)
+        count = total
+    if count == 0:
+        raise DataError("no valid steps in the train split (every series is all zeros, "
+                        "zero_padding=true leaves nothing)")
+    return mean, np.sqrt(m2 / count), count
+
+
+def _valid_rows(x: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """(S,) bool: the rows of x (S, C), series bounds (n + 1,) from 0, before each series'
+    trailing all-zero rows (src.data.standardise.valid_length, for many series at once)."""
+    rows = np.arange(x.shape[0])
+    nonzero_pos = np.where((x != 0).any(axis=1), rows + 1, 0)  # 1 + row where nonzero
+    starts = bounds[:-1]
+    last = np.maximum.reduceat(nonzero_pos, starts)  # per series: 1 + its last nonzero row
+    series_of_row = np.repeat(np.arange(len(starts)), np.diff(bounds))
+    return rows < last[series_of_row]
+
+
+class _LazySeries(Sequence):
+    """`PackedSeries.series`: item i is series i as a (T_i, C) array, read on demand."""
+
+    def __init__(self, owner: PackedSeries):
+        self.owner = owner
+
+    def __len__(self) -> int:
+        return len(self.owner)
+
+    def __getitem__(self, i):  # an int: one array; a slice: a list of arrays
+        if isinstance(i, slice):
+            return [self.owner.read(j) for j in range(*i.indices(len(self)))]
+        return self.owner.read(int(i))
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return (self.owner.read(i) for i in range(len(self)))
+
+
+class _LazyNames(Sequence):
+    """`PackedSeries.names`: item i is the name of series i (str)."""
+
+    def __init__(self, owner: PackedSeries):
+        self.owner = owner
+
+    def __len__(self) -> int:
+        return len(self.owner)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self.owner.name(j) for j in range(*i.indices(len(self)))]
+        return self.owner.name(int(i))
+
+
+class PackedSeries:
+    """One split of a packed store, as a SeriesSet read lazily (the interface the
+    DataModule, the view samplers, src.represent and the evaluation use).
+
+    series[i]:   series i, (T_i, C): the stored values (mode "raw"), cast to float32
+                 ("float32"), or standardised in float64 with the train mean/std (C,) and
+                 cast to float32 ("standardised", src.data.standardise's arithmetic, so the
+                 same numbers as the in-memory path). Every read is checked: a non-finite
+                 or (cast to float32) out-of-range value raises DataError naming the store,
+                 the series, the step and the channel.
+    labels:      (N,) int64 codes into class_names (memory-mapped), or None.
+    lengths:     (N,) int64; names: lazy names (None when the store has none).
+    index:       the store rows this view shows (take()); None: all of the split.
+    """
+
+    def __init__(self, path: str | Path, split: str, manifest: dict[str, Any] | None = None,
+                 index: np.ndarray | None = None, mode: str = "raw",
+                 mean: np.ndarray | None = None, std: np.ndarray | None = None,
+                 zero_padding: bool = False):
+        self.path = Path(path).expanduser()
+        self.split = split
+        self.manifest = manifest if manifest is not None else read_manifest(self.path)
+        if split not in self.manifest["splits"]:
+            raise DataError(f"{self.path / MANIFEST}: no split {split!r} (it has "
+                            f"{sorted(self.manifest['splits'])})")
+        self.info = self.manifest["splits"][split]
+        self.class_names: list[str] = list(self.info["class_names"])
+        self.source = f"{self.path}:{split} (packed from {self.info['source']})"
+        self.index = None if index is None else np.asarray(index, dtype=np.int64)
+        if mode not in ("raw", "float32", "standardised"):
+            raise ValueError(f"mode {mode!r}: raw, float32 or standardised")
+        if mode == "standardised" and (mean is None or std is None):
+            raise ValueError("mode standardised needs the train mean and std")
+        self.mode, self.zero_padding = mode, zero_padding
+        self.mean = None if mean is None else np.asarray(mean, dtype=np.float64)
+        self.std = None if std is None else np.asarray(std, dtype=np.float64)
+        self._open()
+
+    # -- files -------------------------------------------------------------------------
+    def _file(self, name: str) -> Path:
+        return self.path / self.split / f"{name}.npy"
+
+    def _load(self, name: str, required: bool = True) -> np.ndarray | None:
+        file = self._file(name)
+        if not file.is_file():
+            if required:
+                raise MissingDataError(f"{file} not found: the packed store at {self.path} "
+                                       "is incomplete; pack it again")
+            return None
+        try:
+            return np.load(file, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise DataError(f"{file}: not a readable .npy array ({e})") from None
+
+    def _open(self) -> None:
+        self.values = self._load("values")
+        self.offsets = self._load("offsets")
+        n, c = int(self.info["n_series"]), int(self.manifest["channels"])
+        if self.values.ndim != 2 or self.values.shape[1] != c:
+            raise DataError(f"{self._file('values')}: shape {self.values.shape}; the manifest "
+                            f"says (steps, {c})")
+        if self.offsets.shape != (n + 1,) or int(self.offsets[-1]) != self.values.shape[0]:
+            raise DataError(f"{self._file('offsets')}: shape {self.offsets.shape}, last "
+                            f"{int(self.offsets[-1])}; the manifest says {n} series and the "
+                            f"values hold {self.values.shape[0]} steps")
+        all_lengths = np.diff(self.offsets)
+        if (all_lengths < 1).any():
+            i = int(np.flatnonzero(all_lengths < 1)[0])
+            raise DataError(f"{self._file('offsets')}: series {i} has length "
+                            f"{all_lengths[i]}; the offsets are corrupt")
+        self._lengths = all_lengths if self.index is None else all_lengths[self.index]
+        labels = self._load("labels", required=False)
+        self._labels = None if labels is None else np.asarray(labels)
+        if self._labels is not None and self._labels.shape != (n,):
+            raise DataError(f"{self._file('labels')}: shape {self._labels.shape} for {n} series")
+        self._names = self._load("names", required=False)
+
+    def __getstate__(self) -> dict[str, Any]:  # DataLoader workers: reopen, never copy
+        state = dict(self.__dict__)
+        for key in ("values", "offsets", "_lengths", "_labels", "_names"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._open()
+
+    # -- the SeriesSet interface --------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self._lengths)
+
+    @property
+    def series(self) -> _LazySeries:
+        return _LazySeries(self)
+
+    @property
+    def names(self) -> _LazyNames | None:
+        return None if self._names is None else _LazyNames(self)
+
+    @property
+    def labels(self) -> np.ndarray | None:
+        if self._labels is None:
+            return None
+        return self._labels if self.index is None else self._labels[self.index]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(N,) int64 series lengths."""
+        return self._lengths
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.values.shape[1])
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The stored dtype (float32 or float64)."""
+        return self.values.dtype
+
+    def row(self, i: int) -> int:
+        """The store row of series i of this view."""
+        return int(i) if self.index is None else int(self.index[i])
+
+    def name(self, i: int) -> str:
+        """Identifier of series i for messages: its stored name, else its store row."""
+        j = self.row(i)
+        return str(j) if self._names is None else bytes(self._names[j]).decode("utf-8")
+
+    def raw(self, i: int) -> np.ndarray:
+        """Series i as stored, (T_i, C), a memory-mapped view (nothing copied)."""
+        j = self.row(i)
+        return self.values[int(self.offsets[j]):int(self.offsets[j + 1])]
+
+    def read(self, i: int) -> np.ndarray:
+        """Series i, (T_i, C), in this view's mode (see the class), checked."""
+        x = np.array(self.raw(i))
+        bad = ~np.isfinite(x)
+        if bad.any():
+            t, c = np.argwhere(bad)[0]
+            raise DataError(f"{self.source}: series {self.name(i)} holds a non-finite value "
+                            f"{x[t, c]} at step {t}, channel {c} ({self._file('values')} is "
+                            "corrupt: pack the data again)")
+        if self.mode == "raw":
+            return x
+        if self.mode == "standardised":
+            x = standardise_array(x, self.mean, self.std, self.zero_padding)
+        check_float32(x, self.source, self.name(i))
+        return x.astype(np.float32, copy=False)
+
+    # -- views --------------------------------------------------------------------------
+    def _view(self, **changes: Any) -> PackedSeries:
+        args = {"index": self.index, "mode": self.mode, "mean": self.mean, "std": self.std,
+                "zero_padding": self.zero_padding, **changes}
+        return PackedSeries(self.path, self.split, self.manifest, **args)
+
+    def take(self, idx: np.ndarray | Sequence[int]) -> PackedSeries:
+        """The series `idx` (positions in this view) as a view: nothing is read."""
+        idx = np.asarray(idx, dtype=np.int64)
+        return self._view(index=idx if self.index is None else self.index[idx])
+
+    def standardised(self, mean: np.ndarray, std: np.ndarray, zero_padding: bool = False
+                     ) -> PackedSeries:
+        """This view, each series read as float32 (x - mean) / std (mean, std (C,))."""
+        return self._view(mode="standardised", mean=mean, std=std, zero_padding=zero_padding)
+
+    def as_float32(self) -> PackedSeries:
+        """This view, each series read as float32 (range-checked)."""
+        return self._view(mode="float32")
+
+    def channel_stats(self, zero_padding: bool = False, use_manifest: bool = True
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """float64 mean and std (C,) of the whole split, with channel_stats' rules (a
+        constant channel gets std 1, warned about): from the manifest when src.data.pack
+        stored them for this zero_padding rule (and use_manifest), else one streaming pass
+        (stream_stats)."""
+        if self.index is not None:
+            raise ValueError("channel_stats of a take() view: use the whole split")
+        stored = self.info.get("stats", {}).get(stats_key(zero_padding))
+        if use_manifest and stored is not None:
+            mean = np.array(stored["mean"], dtype=np.float64)
+            std = np.array(stored["std"], dtype=np.float64)
+        else:
+            mean, std, _ = stream_stats(self.values, self.offsets, zero_padding)
+        return checked_stats(mean, std, self.source, self.dtype)
+
+
+def load_packed(path: str | Path | None) -> Splits:
+    """The train and test splits of the packed store at `path` (conf/dataset/packed.yaml),
+    as PackedSeries in mode raw: the DataModule standardises them (src.data.packed.prepare)."""
+    if path is None:
+        raise DataError("dataset=packed needs dataset.path=<folder written by "
+                        "python -m src.data.pack>")
+    manifest = read_manifest(path)
+    return Splits(*(PackedSeries(path, s, manifest) for s in SPLITS),
+                  skipped=list(manifest.get("skipped", [])))
+
+
+def is_packed(splits: Splits) -> bool:
+    """Whether a loader's splits are a packed store's lazy sets."""
+    return isinstance(splits.train, PackedSeries)
+
+
+def prepare(raw: Splits, standardise: bool, zero_padding: bool
+            ) -> tuple[Splits, np.ndarray | None, np.ndarray | None]:
+    """What SeriesDataModule.setup does to in-memory splits, lazily: the train statistics
+    (float64 (C,), PackedSeries.channel_stats) and views that standardise each series as it
+    is read (or cast it to float32 when standardise is false). Returns (splits, mean, std)."""
+    if not standardise:
+        return Splits(raw.train.as_float32(), raw.test.as_float32(), raw.skipped), None, None
+    mean, std = raw.train.channel_stats(zero_padding)
+    return (Splits(raw.train.standardised(mean, std, zero_padding),
+                   raw.test.standardised(mean, std, zero_padding), raw.skipped), mean, std)
