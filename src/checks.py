@@ -133,7 +133,7 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
 
 
 RESUME_ALLOWED = ("trainer.max_steps", "threads", "eval.after_train", "eval.svm_jobs",
-                  "eval.svm_max_iter", "results", "results_root")
+                  "eval.svm_max_iter", "eval.plots", "results", "results_root")
 
 
 def as_plain(value: Any) -> Any:

@@ -218,6 +218,9 @@ def test_evaluate_representations_gives_every_key_and_figures_deterministically(
     assert runs[0]["classify/acc"] == 1.0 and runs[0]["anomaly/auroc"] > 0.95
     for name in ("tsne.png", "anomaly_roc.png", "confusion_matrix.png"):
         assert (tmp_path / "0" / name).read_bytes()[:4] == b"\x89PNG"
+    no_plots = evaluate_representations(z[tr], y[tr], z[te], y[te], ["a", "b", "c"], EVAL_ALL,
+                                        seed=0, out_dir=tmp_path / "np", plots=False)
+    assert no_plots == runs[0] and not any((tmp_path / "np").glob("*.png"))
     off = evaluate_representations(z[tr], y[tr], z[te], y[te], ["a", "b", "c"],
                                    {"nominal_class": None, "classify": False, "cv10": False}, 0)
     assert set(off) == {k for k in runs[0] if k.startswith("cluster")}

@@ -34,7 +34,7 @@ LENGTH_PATCHED = "with_length" in inspect.getsource(src.train.build_datamodule)
 
 # Smallest runs: one step, L = 4, one thread; these keys stay out of the folder names.
 TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
-        "callbacks.progress=null"]
+        "callbacks.progress=null", "eval.plots=false"]
 TINY_CNN = ["model.encoder.depth=1", "model.encoder.channels=4", "model.encoder.reduced_size=4"]
 SMALL_L = ["model.encoder.out_dim=4"]
 

@@ -41,7 +41,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
                              step: int = 0, cluster_dim: int | None = None,
                              skipped: dict[str, str] | None = None,
                              notes: dict[str, str] | None = None, svm_jobs: int = 1,
-                             svm_max_iter: int = MAX_ITER) -> dict[str, float]:
+                             svm_max_iter: int = MAX_ITER, plots: bool = True
+                             ) -> dict[str, float]:
     """Run clusterability (train and test), then anomaly detection and classification where
     eval_cfg enables them; return the flat metrics.
 
@@ -58,6 +59,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     clusterability one per class of the dataset.
     notes: filled with {metric key: warning} for a metric computed with a caveat (SVM fits
     that libsvm stopped at svm_max_iter). svm_jobs: processes for the SVM grid's 50 fits.
+    plots: False skips the figures and the embedding projector (t-SNE is most of a small
+    dataset's scoring time); the metrics are the same.
 
     BLAS and OpenMP run single-threaded here: the matrices are small (L x L covariances), and
     on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
@@ -66,8 +69,10 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     skipped = {} if skipped is None else skipped
     notes = {} if notes is None else notes
     with threadpool_limits(limits=1):
-        return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir,
-                         writer, step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter)
+        return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed,
+                         out_dir if plots else None,
+                         writer if plots else None, step, cluster_dim, skipped, notes,
+                         svm_jobs, svm_max_iter)
 
 
 def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
