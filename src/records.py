@@ -48,7 +48,7 @@ import yaml
 from omegaconf import DictConfig
 
 from src.run_dir import RunDir
-from src.sweep import PROJECT_ROOT, missing, source_fingerprint
+from src.sweep import PROJECT_ROOT, SKIP_CHECKS, Job, missing, source_fingerprint
 
 FORMAT = 2
 RUNS_FILE = "runs.jsonl"
@@ -407,13 +407,39 @@ def find_job(records: list[dict[str, Any]], overrides: list[str], seed: Any,
     return Match(found, other)
 
 
+def _campaign_path(cfg: DictConfig) -> Path:
+    """The runs.jsonl of cfg.results; SystemExit with one line for a bad campaign name."""
+    try:
+        return campaign_file(str(cfg.results), results_root(cfg))
+    except RecordError as e:
+        raise SystemExit(f"error: results={cfg.results}: {e}") from None
+
+
+def _recorded(job: Job) -> str | None:
+    """For src.sweep.SweepCallback's counts (src.sweep.SKIP_CHECKS): "recorded in <file>"
+    when skip_recorded will skip this job."""
+    cfg = job.cfg
+    if not cfg.get("results"):
+        return None
+    try:
+        path = campaign_file(str(cfg.results), results_root(cfg))
+    except RecordError:
+        return None  # the job says why
+    found, _ = read_records(path)
+    hit = find_job(found, job.overrides, cfg.get("seed"), source_hash()).found
+    return f"recorded in {path}" if hit is not None else None
+
+
+SKIP_CHECKS.append(_recorded)
+
+
 def skip_recorded(cfg: DictConfig) -> bool:
     """For train.py's main(): with `results=<campaign>`, True (after saying so) when the
     campaign holds this job's record (same overrides but IDENTITY_IGNORED, seed, source
     hash of src/ + conf/ and library versions), so the job returns without training."""
     if not cfg.get("results"):
         return False
-    path = campaign_file(str(cfg.results), results_root(cfg))
+    path = _campaign_path(cfg)
     records, problems = read_records(path)
     for p in problems:
         print(f"warning: {p}", file=sys.stderr, flush=True)
@@ -433,7 +459,7 @@ def record_job(cfg: DictConfig, run_dir: str | Path) -> None:
     the campaign (once per identity); an unfinished run is not recorded, and says why."""
     if not cfg.get("results"):
         return
-    path = campaign_file(str(cfg.results), results_root(cfg))
+    path = _campaign_path(cfg)
     why = missing(run_dir)
     if why:
         print(f"not recorded in {path} (unfinished: {', '.join(why)}): {run_dir}", flush=True)

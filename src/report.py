@@ -260,7 +260,7 @@ def mixing(rows: list[Row]) -> list[str]:
         counts = pd.Series(values).value_counts(sort=False)
         mixed = [row.label for row in rows
                  if len({v for v, o in zip(values, owner, strict=True) if o is row}) > 1]
-        text = "; ".join(f"{v}: {n} runs" for v, n in counts.items())
+        text = "; ".join(f"{v}: {n} run{'s' if n != 1 else ''}" for v, n in counts.items())
         where = (f"; rows mixing them: {', '.join(mixed[:5])}"
                  + (f" and {len(mixed) - 5} more" if len(mixed) > 5 else "")) if mixed else \
             "; each row has one (the rows differ)"

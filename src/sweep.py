@@ -21,6 +21,8 @@ import hashlib
 import json
 import sys
 import warnings
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -183,6 +185,17 @@ def skip_finished(cfg: DictConfig, run_dir: str | Path) -> bool:
     return True
 
 
+# Other reasons a multirun job returns without training, for SweepCallback's counts: each
+# takes a Job and gives a short reason or None. src.records (imported by src.train) adds
+# "recorded in <campaign file>" for results=<campaign>.
+SKIP_CHECKS: list[Callable[[Job], str | None]] = []
+
+
+def skip_reason(job: Job) -> str | None:
+    """The first reason of SKIP_CHECKS why `job` will not train, or None."""
+    return next((why for check in SKIP_CHECKS if (why := check(job))), None)
+
+
 @dataclass
 class Job:
     """One job of a multirun: its overrides, its run folder, its composed config."""
@@ -243,6 +256,7 @@ class SweepCallback(Callback):
         self.require = list(require or [])
         self.jobs: list[Job] = []
         self.done_before: set[Path] = set()
+        self.skipped: dict[Path, str] = {}  # jobs skip_reason skips: their reasons
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
@@ -253,16 +267,21 @@ class SweepCallback(Callback):
         self.jobs = sweep_jobs(config, GlobalHydra.instance().config_loader())
         check_requirements(self.jobs, self.require)
         self.done_before = {j.run_dir for j in self.jobs if j.finished}
+        self.skipped = {j.run_dir: why for j in self.jobs
+                        if j.run_dir not in self.done_before and (why := skip_reason(j))}
+        reasons = "".join(f", {n} {why}, skipped" for why, n in
+                          Counter(self.skipped.values()).items())
         print(f"sweep: {len(self.jobs)} jobs in {config.hydra.sweep.dir}; "
-              f"{len(self.done_before)} already finished, skipped", flush=True)
+              f"{len(self.done_before)} already finished, skipped{reasons}", flush=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if not self.jobs:
             return
-        open_jobs = [j for j in self.jobs if not j.finished]
-        new = len(self.jobs) - len(open_jobs) - len(self.done_before)
+        open_jobs = [j for j in self.jobs if not j.finished and j.run_dir not in self.skipped]
+        new = len(self.jobs) - len(open_jobs) - len(self.done_before) - len(self.skipped)
+        other = f", {len(self.skipped)} skipped (recorded)" if self.skipped else ""
         print(f"sweep: {len(self.jobs)} jobs: {len(self.done_before)} skipped (finished "
-              f"before), {new} finished now, {len(open_jobs)} not finished", flush=True)
+              f"before){other}, {new} finished now, {len(open_jobs)} not finished", flush=True)
         for j in open_jobs:
             print(f"  not finished ({', '.join(missing(j.run_dir, j.cfg))}): {j.run_dir}")
 

@@ -1,0 +1,255 @@
+"""Run records (src.records): a record round trip, export skipping unfinished and recorded
+runs, a results=<campaign> multirun that records, skips and retrains on another code hash,
+the report from records equal to the report from the run folders, the mixing warnings."""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import runpy
+import sys
+import warnings
+from pathlib import Path
+from unittest.mock import patch
+
+import pytest
+
+from src import records
+from src.report import _read_run, from_records, report
+from tests.conftest import REPO
+
+# Smallest runs: one step, a one-layer CNN with L = 4, one thread, no downstream evaluation.
+TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
+        "callbacks.progress=null", "model.encoder.depth=1", "model.encoder.channels=4",
+        "model.encoder.reduced_size=4", "model.encoder.out_dim=4", "eval.after_train=false"]
+EXCLUDE = ("hydra.job.config.override_dirname.exclude_keys=[seed,results,results_root,"
+           + ",".join(o.split("=")[0] for o in TINY) + "]")
+HASH = "a" * 40  # the src/ + conf/ hash these tests pretend (other sessions edit the tree)
+
+
+def _multirun(args: list[str]) -> None:
+    """`python -m src.train -m <args>` in this process (no interpreter start-up)."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+    from threadpoolctl import threadpool_limits
+
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
+    with patch.object(sys, "argv", ["src/train.py", "-m", *args]), \
+            warnings.catch_warnings(), threadpool_limits(1):
+        warnings.simplefilter("ignore")
+        try:
+            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
+        except SystemExit as e:
+            assert not e.code, f"multirun failed: {e}"
+        finally:
+            GlobalHydra.instance().clear()
+            HydraConfig.instance().cfg = None
+            root.handlers[:] = handlers
+            root.setLevel(level)
+
+
+def _args(sweep_dir: Path, results: Path, seeds: str = "0,1") -> list[str]:
+    return ["dataset=basicmotions", f"seed={seeds}", *TINY, "results=camp",
+            f"results_root={results}", f"hydra.sweep.dir={sweep_dir}", EXCLUDE]
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """A 2-job multirun with results=camp under a temporary results root (module-wide:
+    the later tests read it)."""
+    base = tmp_path_factory.mktemp("records")
+    with patch.object(records, "source_hash", lambda root=None: HASH):
+        _multirun(_args(base / "sweep", base / "results"))
+    return base
+
+
+def _lines(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_a_multirun_records_its_jobs_then_skips_them_and_retrains_on_other_code(campaign,
+                                                                               capsys):
+    runs = campaign / "results" / "camp" / "runs.jsonl"
+    first = _lines(runs)
+    assert [r["seed"] for r in first] == [0, 1]
+    assert all(r["code"]["source_hash"] == HASH and r["campaign"] == "camp" for r in first)
+    assert all(len(json.dumps(r)) < 8000 for r in first)  # compact: no checkpoint, no events
+    assert not (REPO / "results" / "camp").exists()  # the repository's results/ untouched
+
+    # the same sweep into a new folder (another machine, no outputs/): both jobs are skipped
+    # by their records, without training
+    with patch.object(records, "source_hash", lambda root=None: HASH):
+        _multirun(_args(campaign / "again", campaign / "results"))
+    out = capsys.readouterr().out
+    assert f"sweep: 2 jobs in {campaign / 'again'}; 0 already finished, skipped, 2 " \
+           f"recorded in {runs}, skipped" in out
+    assert f"skipped: record exists in {runs} (line 1)" in out
+    assert f"skipped: record exists in {runs} (line 2)" in out
+    assert "0 skipped (finished before), 2 skipped (recorded), 0 finished now, " \
+           "0 not finished" in out
+    assert not list((campaign / "again").rglob("metrics.json"))  # nothing trained
+    assert not list((campaign / "again").rglob("checkpoints"))
+    assert _lines(runs) == first
+
+    # src/ or conf/ changed: the record is not this job's; it trains and is recorded anew
+    with patch.object(records, "source_hash", lambda root=None: "b" * 40):
+        _multirun(_args(campaign / "new_code", campaign / "results", seeds="0"))
+    out = capsys.readouterr().out
+    assert f"not skipped: {runs} line 1 records this job with code aaaaaaaaaa" in out
+    assert len(list((campaign / "new_code").rglob("metrics.json"))) == 1
+    after = _lines(runs)
+    assert len(after) == 3 and after[2]["code"]["source_hash"] == "b" * 40
+    assert after[:2] == first
+
+
+def test_a_record_holds_what_the_run_folder_holds(campaign, tmp_path):
+    run_dir = next((campaign / "sweep").rglob("seed1"))
+    rec = records.record_of(run_dir, "c", "sweep/x/seed1")
+    env = json.loads((run_dir / "environment.json").read_text())
+    code = env.pop("code")
+    assert rec["metrics"] == json.loads((run_dir / "metrics.json").read_text())
+    assert rec["environment"] == env and rec["code"] == code
+    assert code["source_hash"] == HASH and code["commit"]
+    assert "seed=1" in rec["overrides"] and "results=camp" in rec["overrides"]
+    assert rec["seed"] == 1 and rec["threads"] == 1 and rec["job"] == 1
+    assert rec["choices"]["dataset"] == "basicmotions" and rec["choices"]["model"] == "tsrep"
+    assert rec["environment"]["machine"]["cpu"]
+
+    path = tmp_path / "c" / "runs.jsonl"
+    assert records.append_record(path, rec)
+    assert not records.append_record(path, dict(rec, recorded="later"))  # same identity
+    (back,), problems = records.read_records(path)
+    assert problems == [] and back.pop("_line") == 1 and back == rec
+    # the report's view of the record is its view of the folder
+    ours = _read_run(run_dir)
+    theirs = from_records(tmp_path / "c")[0][0]
+    for name in ("metrics", "overrides", "choices", "job_num", "report_metrics", "finished",
+                 "environment", "code", "threads"):
+        assert getattr(theirs, name) == getattr(ours, name), name
+
+
+def test_record_job_records_a_finished_run_once_and_no_unfinished_one(campaign, tmp_path,
+                                                                     capsys):
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create({"results": "camp", "results_root": str(campaign / "results")})
+    runs = campaign / "results" / "camp" / "runs.jsonl"
+    before = runs.read_text()
+    finished = next((campaign / "sweep").rglob("seed0"))
+    with patch.object(records, "source_hash", lambda root=None: HASH):
+        records.record_job(cfg, finished)  # what a rerun into its sweep folder does
+        records.record_job(cfg, tmp_path)  # no metrics.json
+        records.record_job(OmegaConf.create({"results": None}), finished)  # option off
+    out = capsys.readouterr().out
+    assert f"already recorded in {runs}: {finished}" in out
+    assert f"not recorded in {runs} (unfinished: no metrics.json): {tmp_path}" in out
+    assert runs.read_text() == before
+    with pytest.raises(SystemExit, match="results=../x: campaign '../x'"):
+        records.record_job(OmegaConf.create({"results": "../x"}), finished)
+
+
+def test_export_skips_unfinished_and_recorded_runs(campaign, tmp_path, capsys):
+    sweep = campaign / "sweep"
+    # an unfinished job: Hydra's folder without metrics.json
+    (sweep / "dataset=other" / "seed0" / ".hydra").mkdir(parents=True)
+    try:
+        records.main(["export", str(sweep), "--campaign", "exp", "--root", str(tmp_path)])
+        out = capsys.readouterr().out
+        assert "2 records added, 0 already there, 1 runs unfinished" in out
+        assert "not exported (unfinished: no metrics.json)" in out and "dataset=other" in out
+        path = tmp_path / "exp" / "runs.jsonl"
+        exported = _lines(path)
+        assert [r["seed"] for r in exported] == [0, 1]
+        assert exported[0]["run"].startswith("sweep/") and exported[0]["campaign"] == "exp"
+
+        records.main(["export", str(sweep), "--campaign", "exp", "--root", str(tmp_path)])
+        assert "0 records added, 2 already there, 1 runs unfinished" in capsys.readouterr().out
+        assert len(_lines(path)) == 2
+    finally:
+        import shutil
+
+        shutil.rmtree(sweep / "dataset=other")
+    with pytest.raises(SystemExit, match="campaign 'a/b'"):
+        records.main(["export", str(sweep), "--campaign", "a/b", "--root", str(tmp_path)])
+
+
+def test_the_report_from_records_equals_the_report_from_the_run_folders(campaign, tmp_path):
+    folder = tmp_path / "from_records"
+    out = records.export(campaign / "sweep", "from_records", tmp_path)
+    assert len(out.written) == 2
+    rows_runs = report(campaign / "sweep")
+    rows_records = report(folder)
+    assert [r.label for r in rows_records] == [r.label for r in rows_runs]
+    table = (campaign / "sweep" / "report.csv").read_text()
+    assert "cluster/nmi mean" in table
+    assert (folder / "report.csv").read_text() == table
+    md = (folder / "report.md").read_text()
+    assert f"Runs from the records of {folder / 'runs.jsonl'}" in md
+    assert "Warning" not in md  # one code version, one environment, one thread count
+    assert (folder / "report_cluster_nmi.png").stat().st_size > 0
+
+
+def test_the_report_warns_about_mixed_tables_and_bad_lines(campaign, tmp_path, capsys):
+    rec = records.record_of(next((campaign / "sweep").rglob("seed0")), "mix", "s/seed0")
+    other = json.loads(json.dumps(rec))
+    other.update(seed=1, threads=2, run="s/seed1", code=dict(rec["code"], source_hash="c" * 40))
+    other["metrics"]["seed"] = 1
+    other["environment"]["torch"] = "0.0.1"
+    other["environment"]["machine"]["cpu"] = "Other CPU"
+    path = tmp_path / "mix" / "runs.jsonl"
+    path.parent.mkdir()
+    path.write_text(json.dumps(rec) + "\n{not json\n" + json.dumps(other) + "\n[1, 2]\n")
+    rows = report(path.parent)
+    assert len(rows) == 1 and len(rows[0].runs) == 2  # the table is still made
+    md = (path.parent / "report.md").read_text()
+    err = capsys.readouterr().err
+    for text in (f"{path}:2: not valid JSON", f"{path}:4: not a run record",
+                 "mixes code versions (src/ + conf/ hash): aaaaaaaaaa",
+                 "cccccccccc (commit", "mixes library versions: torch", "torch 0.0.1: 1 run;",
+                 "mixes CPU models", "Other CPU: 1 run", "mixes thread counts: 1: 1 run; "
+                 "2: 1 run; rows mixing them"):
+        assert text in md and text in err, text
+    # a record from other libraries is not this job's either
+    match = records.find_job([records.normalise(other) | {"_line": 3}], other["overrides"],
+                             1, "c" * 40)
+    assert match.found is None and "torch 0.0.1 there" in match.other[0][1]
+    assert records.find_job([records.normalise(rec) | {"_line": 1}], rec["overrides"], 0,
+                            HASH).found is not None
+
+
+def test_identity_ignores_order_launcher_threads_and_data_paths():
+    a = ["dataset=uci_robot", "seed=0", "threads=1", "dataset.root=/a", "results=x",
+         "model.bank.mode=online"]
+    b = ["+model.bank.mode=online", "threads=2", "dataset.root=/elsewhere", "dataset=uci_robot"]
+    assert records.identity_overrides(a) == records.identity_overrides(b) == (
+        "dataset=uci_robot", "model.bank.mode=online")
+    assert records.identity_overrides(a) != records.identity_overrides(["dataset=uci_robot"])
+
+
+def test_first_format_records_are_read_and_never_matched():
+    found, problems = records.read_records(REPO / "results" / "bank_modes" / "runs.jsonl")
+    assert problems == [] and len(found) == 45
+    assert {r["code"]["commit"] for r in found} == {"2a30956", "9a52f11"}
+    assert all(r["code"]["source_hash"] is None and r["threads"] == 1 for r in found)
+    seed0 = [r for r in found if r["seed"] == 0]
+    match = records.find_job(seed0, seed0[0]["overrides"], 0, records.source_hash())
+    assert match.found is None and match.other
+
+
+def _append_many(args: tuple[Path, int]) -> None:
+    path, worker = args
+    for i in range(25):
+        records.append_record(path, {"overrides": [f"w={worker}"], "seed": i,
+                                     "code": {"source_hash": "x"}, "metrics": {"v": "y" * 500}})
+
+
+def test_parallel_appends_keep_every_line_whole(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    with multiprocessing.get_context("fork").Pool(4) as pool:
+        pool.map(_append_many, [(path, w) for w in range(4)] * 2)  # each worker twice
+    found, problems = records.read_records(path)
+    assert problems == []
+    assert sorted((r["overrides"][0], r["seed"]) for r in found) == sorted(
+        (f"w={w}", i) for w in range(4) for i in range(25))
