@@ -1,6 +1,7 @@
 """Training-step and encoding benchmark against the reference formulation.
 
 `python -m src.bench [--quick] [--shapes qcat6,basicmotions,wmr_varying,japanesevowels]`
+(`python -m src.bench --scale`: the out-of-core scale benchmark, src.bench_scale)
 prints one JSON object per line: the machine (CPU model, ISA flags, oneDNN / MKL versions,
 threads: src.hardware.cpu_info; fp32 matmul GFLOP/s), then per shape, then the NN bank
 search times. The baseline, written here, computes what the reference implementation
@@ -230,7 +231,14 @@ def bench_bank(sizes: list[int], queries: int = 64, dim: int = 100, reps: int = 
 
 
 def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if "--scale" in argv:  # the out-of-core scale benchmark (src.bench_scale)
+        from src.bench_scale import main as scale
+
+        return scale(argv)
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scale", action="store_true",
+                   help="the scale benchmark instead (python -m src.bench --scale --help)")
     p.add_argument("--quick", action="store_true", help="fewer steps, smaller bank sizes")
     p.add_argument("--shapes", default=",".join(SHAPES))
     p.add_argument("--profile", metavar="SHAPE", help="print a torch profile of one of our steps")
