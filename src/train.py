@@ -21,6 +21,7 @@ from src.data.datamodule import SeriesDataModule
 from src.data.series import DataError
 from src.io import write_json_atomic
 from src.kinds import is_learned
+from src.loggers import build_loggers, log_final
 from src.records import code_version, record_job, skip_recorded
 from src.run_dir import RunDir
 from src.run_folder import check_fresh, clear_run
@@ -50,7 +51,9 @@ def _fit_featurizer(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     featurizer.fit(dm.train_set)
     write_json_atomic(RunDir(run_dir).metrics,
                       _base_metrics(cfg, dm, 0, 0, time.perf_counter() - start))
-    return evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
+    metrics = evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
+    log_final(build_loggers(cfg, run_dir), run_dir, metrics)  # the trackers (src.loggers)
+    return metrics
 
 
 ENV_PACKAGES = ("torch", "lightning", "numpy", "scikit-learn", "faiss-cpu", "aeon",
@@ -161,8 +164,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     callbacks = {"checkpoint": PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)}
     callbacks.update(build_callbacks(cfg))
     callbacks["timer"] = Timer(verbose=False)
-    logger = instantiate(cfg.logger, save_dir=str(run_dir))
-    trainer = fit(cfg, system, dm, list(callbacks.values()), logger, run_dir,
+    loggers = build_loggers(cfg, run_dir)  # logger=... (src.loggers), config as hparams
+    trainer = fit(cfg, system, dm, list(callbacks.values()), loggers or False, run_dir,
                   ckpt_path=ckpt if cfg.resume else None)
     save_atomic(trainer, ckpt)
     if not trainer.is_global_zero:
@@ -181,6 +184,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     write_json_atomic(RunDir(run_dir).metrics, metrics)
     if cfg.eval.after_train:
         metrics = evaluate_run(run_dir, cfg=cfg, system=system, datamodule=dm)
+    log_final(loggers, run_dir, metrics)  # metrics.json and the plots to the trackers
     return metrics
 
 

@@ -42,8 +42,8 @@ class Clusterability(L.Callback):
         n_clusters = len(np.unique(train.labels))
         scores, skipped = clusterability(z, train.labels, n_clusters, self.seed)
         logged = {f"cluster/{k}": v for k, v in scores.items()}
-        if trainer.logger is not None and logged:
-            trainer.logger.log_metrics(logged, step=trainer.global_step)
+        for logger in trainer.loggers if logged else []:  # every tracker (src.loggers)
+            logger.log_metrics(logged, step=trainer.global_step)
         self.seconds += time.perf_counter() - start
         return logged, {f"cluster/{k}": v for k, v in skipped.items()}
 

@@ -1,0 +1,188 @@
+"""Experiment trackers of a run: Lightning's own loggers, chosen with `logger=...`.
+
+    logger=tensorboard                    (default) <run>/tb, as before
+    logger=csv                            <run>/csv/metrics.csv, hparams.yaml
+    logger=mlflow                         an MLflow store, `sqlite:///mlruns/mlflow.db` by
+                                          default (logger.mlflow.tracking_uri=... for another)
+    logger=wandb                          Weights & Biases, offline: <run>/wandb/offline-run-*
+    logger=[tensorboard,csv,mlflow]       several at once (Hydra's list of group options)
+    logger=[]                             none
+
+Each file of conf/logger/ holds one named entry (`csv: {_target_: ...}`), so a list of
+options composes into a `logger` dict of named loggers; `logger.<name>=null` drops one.
+
+Every logger gets the same things: the training scalars (Lightning's self.log and the
+clusterability callback), the resolved config as hyperparameters (log_params), and at the end
+(log_final) every numeric value of metrics.json at the run's last step, metrics.json itself
+and the plots of src.evaluate (tsne.png, anomaly_roc.png, confusion_matrix.png) as artefacts
+where the logger stores files (MLflow: log_artifact; W&B: images and saved files; CSV and
+TensorBoard: nothing extra, the plots stay in the run folder and TensorBoard already holds the
+figures written by src.scoring).
+
+The hook in src.train: `loggers = build_loggers(cfg, run_dir)` before fit, and
+`log_final(loggers, cfg, run_dir, metrics)` once metrics.json is complete.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from src.checks import ConfigError
+from src.run_dir import RunDir
+
+# The plots src.evaluation.tasks writes into the run folder.
+PLOTS = ("tsne.png", "anomaly_roc.png", "confusion_matrix.png")
+RUN_DIR_KEY = "${paths.output_dir}"  # a logger path below the run folder
+
+
+class LoggerConfigError(ConfigError):
+    """A `logger` config that names no Lightning logger, or a tracker that is not installed
+    (a ConfigError: the command line reports it as one line)."""
+
+
+def logger_configs(cfg: DictConfig) -> dict[str, DictConfig]:
+    """{name: config} of the run's loggers: the `logger` node as a dict of named configs
+    (null entries left out), or the single-logger form of older run folders (a node with
+    `_target_`, named by its class)."""
+    node = cfg.get("logger")
+    if not node:
+        return {}
+    if not isinstance(node, Mapping):
+        raise LoggerConfigError(f"logger must be a mapping of named loggers, got {node!r}")
+    if "_target_" in node:
+        return {str(node._target_).rsplit(".", 1)[-1]: node}
+    out = {}
+    for name, sub in node.items():
+        if sub is None:
+            continue
+        if not isinstance(sub, Mapping) or "_target_" not in sub:
+            raise LoggerConfigError(f"logger.{name} has no _target_ (a Lightning logger class, "
+                                    "e.g. lightning.pytorch.loggers.CSVLogger)")
+        out[str(name)] = sub
+    return out
+
+
+def _in_run(raw: Any, run_dir: Path) -> Any:
+    """A raw (unresolved) config value with `${paths.output_dir}` replaced by run_dir: the
+    run folder is known to train() even outside a Hydra app, where that interpolation
+    cannot resolve."""
+    if isinstance(raw, str) and RUN_DIR_KEY in raw:
+        return raw.replace(RUN_DIR_KEY, str(run_dir))
+    if isinstance(raw, dict):
+        return {k: _in_run(v, run_dir) for k, v in raw.items()}
+    if isinstance(raw, list):
+        return [_in_run(v, run_dir) for v in raw]
+    return raw
+
+
+def _mlflow_store(args: dict[str, Any]) -> None:
+    """Prepare MLflow's local stores: the folder of a sqlite:/// database is created and its
+    artefacts go beside it (<folder>/artifacts) unless `artifact_location` is given; a
+    `file:` store (MLflow's old filesystem backend, in maintenance mode and refused by MLflow
+    3 unless MLFLOW_ALLOW_FILE_STORE=true) is allowed, since the user named it."""
+    uri = str(args.get("tracking_uri") or "")
+    if uri.startswith("sqlite:///"):
+        db = Path(uri[len("sqlite:///"):])
+        db.parent.mkdir(parents=True, exist_ok=True)
+        if not args.get("artifact_location"):
+            args["artifact_location"] = str((db.parent / "artifacts").resolve())
+    elif uri.startswith("file:") or (not uri and args.get("save_dir")):
+        os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+
+
+def _require(name: str, target: str) -> None:
+    module = {"MLFlowLogger": "mlflow", "WandbLogger": "wandb"}.get(target.rsplit(".", 1)[-1])
+    if module is None:
+        return
+    try:
+        __import__(module)
+    except ImportError:
+        raise LoggerConfigError(
+            f"logger.{name} needs the {module} package, which is not installed: "
+            f"pip install -e '.[tracking]' (or pip install {module})") from None
+
+
+def build_loggers(cfg: DictConfig, run_dir: str | Path) -> list[Any]:
+    """The run's Lightning loggers, instantiated, with the resolved config logged as their
+    hyperparameters; [] when `logger` is null or empty.
+
+    String fields holding `${paths.output_dir}` (save_dir of tensorboard, csv and wandb) point
+    into run_dir. Raises LoggerConfigError for a config without `_target_` or a tracker that
+    is not installed."""
+    run_dir = Path(run_dir)
+    loggers = []
+    for name, node in logger_configs(cfg).items():
+        raw = OmegaConf.to_container(node, resolve=False)
+        _require(name, str(raw["_target_"]))
+        fixed = OmegaConf.create(_in_run(raw, run_dir))
+        # the other interpolations (${dataset.name}, ${seed}) resolve against the run's config
+        parent = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+        OmegaConf.update(parent, "paths.output_dir", str(run_dir), force_add=True)
+        parent.logger = {name: fixed}
+        args = OmegaConf.to_container(parent.logger[name], resolve=True)
+        if str(args["_target_"]).endswith("MLFlowLogger"):
+            _mlflow_store(args)
+        loggers.append(instantiate(args))
+    params = run_params(cfg, run_dir)
+    for lg in loggers:
+        lg.log_hyperparams(params)
+    return loggers
+
+
+def run_params(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
+    """The run's config, resolved (`paths.output_dir` = run_dir), without the logger configs:
+    what every logger records as hyperparameters (they flatten it as model/optimizer/lr)."""
+    c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+    OmegaConf.update(c, "paths.output_dir", str(run_dir), force_add=True)
+    c.pop("logger", None)
+    return OmegaConf.to_container(c, resolve=True, throw_on_missing=False)
+
+
+def final_scalars(metrics: Mapping[str, Any]) -> dict[str, float]:
+    """The finite numbers of a metrics.json object (booleans and text left out)."""
+    return {k: float(v) for k, v in metrics.items()
+            if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)}
+
+
+def artefacts(run_dir: str | Path) -> list[Path]:
+    """metrics.json and the plots (PLOTS) present in run_dir."""
+    run_dir = Path(run_dir)
+    paths = [RunDir(run_dir).metrics, *(run_dir / p for p in PLOTS)]
+    return [p for p in paths if p.is_file()]
+
+
+def log_final(loggers: list[Any], run_dir: str | Path, metrics: Mapping[str, Any],
+              step: int | None = None) -> None:
+    """At the end of a run: each logger gets metrics.json's numbers at `step` (default
+    metrics["steps"]) and, where it stores files, metrics.json and the plots; then it is
+    closed (W&B's run finished, CSV written). TensorBoard already has them (src.scoring
+    writes into <run>/tb), so it only gets closed."""
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    run_dir = Path(run_dir)
+    step = int(metrics.get("steps") or 0) if step is None else step
+    scalars = final_scalars(metrics)
+    files = artefacts(run_dir)
+    for lg in loggers:
+        if not isinstance(lg, TensorBoardLogger) and scalars:
+            lg.log_metrics(scalars, step=step)
+        kind = type(lg).__name__
+        if kind == "MLFlowLogger":
+            for path in files:
+                lg.experiment.log_artifact(lg.run_id, str(path))
+        elif kind == "WandbLogger":
+            images = [p for p in files if p.suffix == ".png"]
+            for p in images:
+                lg.log_image(key=f"plots/{p.stem}", images=[str(p)], step=step)
+            for p in files:
+                lg.experiment.save(str(p), base_path=str(run_dir), policy="now")
+        lg.finalize("success")
+        if kind == "WandbLogger":
+            lg.experiment.finish()

@@ -1,0 +1,134 @@
+"""Experiment trackers (src.loggers): one tiny real run logs to CSV, MLflow (a local store in
+tmp_path) and W&B offline at once; each holds the training scalars, the config as parameters,
+metrics.json's numbers, and (MLflow, W&B) metrics.json and the plots as artefacts."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import warnings
+from pathlib import Path
+
+import pytest
+import yaml
+from omegaconf import OmegaConf
+
+from src import loggers
+from src.train import train
+from tests.conftest import compose_cfg
+
+HAS_WANDB = importlib.util.find_spec("wandb") is not None
+TINY = ["dataset=basicmotions", "trainer.max_steps=4", "trainer.log_every_n_steps=1",
+        "model.encoder.channels=4", "model.encoder.depth=1", "model.encoder.reduced_size=4",
+        "model.encoder.out_dim=4", "threads=1", "callbacks.progress=null",
+        "callbacks.clusterability.every_n_epochs=1", "eval.svm_max_iter=1000"]
+
+
+@pytest.fixture(scope="module")
+def tracked_run(tmp_path_factory, one_thread) -> tuple[Path, str, dict]:
+    """(run folder, MLflow tracking URI, metrics.json) of one run with every logger at once.
+
+    MLflow's file store here: a new sqlite store (the default, tested below) spends ~15 s
+    of this machine creating its tables."""
+    pytest.importorskip("mlflow", reason="mlflow is an optional extra: pip install -e '.[tracking]'")
+    root = tmp_path_factory.mktemp("tracked")
+    uri = f"file:{root / 'mlruns'}"
+    names = ["tensorboard", "csv", "mlflow"] + (["wandb"] if HAS_WANDB else [])
+    cfg = compose_cfg([*TINY, f"logger=[{','.join(names)}]",
+                       f"logger.mlflow.tracking_uri={uri}"])
+    run_dir = root / "run"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        metrics = train(cfg, run_dir)
+    return run_dir, uri, metrics
+
+
+def test_csv_logger_holds_the_scalars_params_and_final_metrics(tracked_run):
+    run_dir, _, metrics = tracked_run
+    rows = list(csv.DictReader((run_dir / "csv" / "metrics.csv").open()))
+    losses = [r["train/loss"] for r in rows if r.get("train/loss")]
+    assert len(losses) == 4  # every step (log_every_n_steps=1)
+    during = [r for r in rows if r.get("cluster/nmi") and not r.get("classify/acc")]
+    assert during, "the clusterability callback's scores reach every logger"
+    final = rows[-1]
+    for key in ("cluster/nmi", "cluster_test/nmi", "classify/acc", "anomaly/auroc", "steps"):
+        assert float(final[key]) == pytest.approx(metrics[key])
+    params = yaml.safe_load((run_dir / "csv" / "hparams.yaml").read_text())
+    assert params["model"]["optimizer"]["lr"] == 1e-3
+    assert params["dataset"]["name"] == "basicmotions"
+    assert params["paths"]["output_dir"] == str(run_dir)  # resolved, outside a Hydra app
+    assert "logger" not in params
+
+
+def test_mlflow_run_holds_metrics_params_and_artefacts(tracked_run):
+    from mlflow.tracking import MlflowClient
+
+    run_dir, uri, metrics = tracked_run
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("basicmotions")
+    (run,) = client.search_runs([experiment.experiment_id])
+    assert run.info.status == "FINISHED" and run.info.run_name == "tsrep_seed0"
+    assert run.data.tags["run_dir"] == str(run_dir)
+    for key in ("cluster/nmi", "cluster_test/nmi", "classify/acc", "train_time_s"):
+        assert run.data.metrics[key] == pytest.approx(metrics[key])
+    assert len(client.get_metric_history(run.info.run_id, "train/loss")) == 4
+    assert run.data.params["model/optimizer/lr"] == "0.001"
+    assert run.data.params["trainer/max_steps"] == "4"
+    artefacts = {a.path for a in client.list_artifacts(run.info.run_id)}
+    assert {"metrics.json", "tsne.png", "anomaly_roc.png", "confusion_matrix.png"} <= artefacts
+
+
+def test_mlflow_default_store_is_a_local_database_with_artefacts_beside_it(tmp_path):
+    cfg = compose_cfg(["logger=mlflow"])
+    assert cfg.logger.mlflow.tracking_uri == "sqlite:///mlruns/mlflow.db"
+    args = {"tracking_uri": f"sqlite:///{tmp_path / 'store' / 'mlflow.db'}"}
+    loggers._mlflow_store(args)
+    assert (tmp_path / "store").is_dir()  # sqlite creates the file, not its folder
+    assert args["artifact_location"] == str(tmp_path / "store" / "artifacts")
+
+
+@pytest.mark.skipif(not HAS_WANDB, reason="wandb is an optional extra: pip install -e '.[tracking]'")
+def test_wandb_offline_writes_its_run_folder(tracked_run):
+    run_dir, _, metrics = tracked_run
+    (offline,) = (run_dir / "wandb").glob("offline-run-*")
+    files = offline / "files"  # wandb.save'd files (links to the run folder's)
+    assert json.loads((files / "metrics.json").read_text()) == metrics
+    assert {p.name.split("_")[0] for p in (files / "media" / "images" / "plots").glob("*.png")
+            } == {"tsne", "anomaly", "confusion"}  # logged images
+    data = next(offline.glob("run-*.wandb")).read_bytes()  # the offline run's records
+    assert b'"optimizer":{"_target_":"torch.optim.Adam"' in data and b'"lr":0.001' in data
+
+
+def test_tensorboard_stays_the_default_and_single_form_configs_still_build(tmp_path):
+    cfg = compose_cfg(["dataset=basicmotions"])
+    assert list(loggers.logger_configs(cfg)) == ["tensorboard"]
+    # a run folder of an older version: `logger` is one logger's config
+    old = OmegaConf.create({"logger": {"_target_": "lightning.pytorch.loggers.CSVLogger",
+                                       "save_dir": "${paths.output_dir}", "name": "csv"},
+                            "paths": {"output_dir": "${hydra:runtime.output_dir}"}})
+    (built,) = loggers.build_loggers(old, tmp_path)
+    assert type(built).__name__ == "CSVLogger" and Path(built.save_dir) == tmp_path
+    assert loggers.build_loggers(compose_cfg(["logger=[]"]), tmp_path) == []
+
+
+def test_a_logger_without_target_or_package_is_a_clear_error(monkeypatch, tmp_path):
+    bad = OmegaConf.create({"logger": {"mine": {"save_dir": "x"}}})
+    with pytest.raises(loggers.LoggerConfigError, match="logger.mine has no _target_"):
+        loggers.logger_configs(bad)
+    real_import = __import__
+
+    def no_wandb(name, *args, **kwargs):
+        if name == "wandb":
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr("builtins.__import__", no_wandb)
+    with pytest.raises(loggers.LoggerConfigError, match=r"pip install -e '.\[tracking\]'"):
+        loggers.build_loggers(compose_cfg(["logger=wandb"]), tmp_path)
+
+
+def test_final_scalars_keep_only_finite_numbers():
+    got = loggers.final_scalars({"a": 1, "b": 0.5, "c": float("nan"), "d": True, "e": "x",
+                                 "f": None, "g": {"h": 1}})
+    assert got == {"a": 1.0, "b": 0.5}
