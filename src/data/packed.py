@@ -67,7 +67,8 @@ def stream_stats(values: np.ndarray, offsets: np.ndarray, zero_padding: bool = F
     """float64 mean and std (C,) and the step count over the rows of `values` (S, C) in one
     streaming pass of chunks of whole series (about chunk_steps rows each, read as float64),
     combined with Chan et al.'s pairwise update; src.data.standardise.channel_stats' numbers
-    to ~1e-15 relative without holding the data. offsets (N + 1,): the series bounds.
+    to ~1e-13 relative (measured on 2e6 steps) without holding the data. offsets (N + 1,):
+    the series bounds.
 
     zero_padding: each series' trailing all-zero steps are padding, left out (as
     channel_stats does). Raw numbers: the constant-channel rule is left to checked_stats.
