@@ -216,13 +216,17 @@ def group(runs: list[Run], folder: str | Path) -> list[Row]:
     return out
 
 
-def _code_of(run: Run) -> str:
+def _commit_of(run: Run) -> str:
     code = run.code or {}
     commit = code.get("commit")
-    commit_text = f"commit {commit}{'+dirty' if code.get('dirty') else ''}" if commit else ""
-    if code.get("source_hash"):
-        return f"{code['source_hash'][:10]}" + (f" ({commit_text})" if commit_text else "")
-    return f"{commit_text} (no source hash)" if commit_text else "unknown"
+    return f"commit {commit}{'+dirty' if code.get('dirty') else ''}" if commit else ""
+
+
+def _code_of(run: Run) -> str:
+    """A run's code version: its source hash (10 digits), else its commit, else unknown."""
+    if (run.code or {}).get("source_hash"):
+        return run.code["source_hash"][:10]
+    return f"{_commit_of(run)} (no source hash)" if _commit_of(run) else "unknown"
 
 
 def _libraries_of(run: Run, varying: list[str]) -> str:
@@ -260,7 +264,15 @@ def mixing(rows: list[Row]) -> list[str]:
         counts = pd.Series(values).value_counts(sort=False)
         mixed = [row.label for row in rows
                  if len({v for v, o in zip(values, owner, strict=True) if o is row}) > 1]
-        text = "; ".join(f"{v}: {n} run{'s' if n != 1 else ''}" for v, n in counts.items())
+        if name.startswith("code"):  # one hash may come from several commits
+            commits = {v: sorted({_commit_of(r) for r, w in zip(runs, values, strict=True)
+                                  if w == v and _commit_of(r)}) for v in counts.index}
+            names = {v: f"{v} ({', '.join(c)})" if c and v != "unknown"
+                     and not v.endswith("(no source hash)") else v for v, c in commits.items()}
+        else:
+            names = {v: v for v in counts.index}
+        text = "; ".join(f"{names[v]}: {n} run{'s' if n != 1 else ''}"
+                         for v, n in counts.items())
         where = (f"; rows mixing them: {', '.join(mixed[:5])}"
                  + (f" and {len(mixed) - 5} more" if len(mixed) > 5 else "")) if mixed else \
             "; each row has one (the rows differ)"

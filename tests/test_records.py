@@ -253,3 +253,22 @@ def test_parallel_appends_keep_every_line_whole(tmp_path):
     assert problems == []
     assert sorted((r["overrides"][0], r["seed"]) for r in found) == sorted(
         (f"w={w}", i) for w in range(4) for i in range(25))
+
+
+def test_one_source_hash_from_two_commits_is_one_code_version(campaign, tmp_path):
+    from src.report import group, mixing
+
+    rec = records.record_of(next((campaign / "sweep").rglob("seed0")), "same", "s/seed0")
+    later = json.loads(json.dumps(rec))
+    later.update(seed=1, run="s/seed1", code=dict(rec["code"], commit="fffffff", dirty=False))
+    later["metrics"]["seed"] = 1
+    path = tmp_path / "same" / "runs.jsonl"
+    path.parent.mkdir()
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(later) + "\n")
+    runs, problems = from_records(path.parent)
+    assert problems == [] and mixing(group(runs, path.parent)) == []
+    later["code"]["source_hash"] = None  # a record without a hash cannot be said the same
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(later) + "\n")
+    (warning,) = mixing(group(from_records(path.parent)[0], path.parent))
+    assert "commit fffffff (no source hash): 1 run" in warning
+    assert f"aaaaaaaaaa (commit {rec['code']['commit']}" in warning
