@@ -10,10 +10,26 @@ defaults:
   - hydra: default
   - _self_
   - experiment: null
+  - hparams_search: null  # hparams_search=<method>: Optuna search (conf/hparams_search/)
 
 seed: 0
 # torch intra-op threads; null keeps torch's default (one per physical core).
 threads: null
+
+# A validation split carved from train (src/data/val_split.py): the fraction of each class
+# moved to the evaluation set, which replaces the test set (so the test set is never read).
+# null: no split. Set by the searches (conf/hparams_search/); val_seed fixes the split.
+dataset:
+  val_fraction: null
+  val_seed: 0
+
+# Hyperparameter search (src/search.py; docs/experiments.md): hparams_search=<method> sets
+# search=true; the objective is a metrics.json key scored on the validation split.
+hparams:
+  search: false
+  objective: cluster_test/nmi  # or classify/acc, anomaly/auroc, cluster_test/dbi (minimize) ...
+  direction: maximize          # maximize | minimize (checked against the metric)
+  final: false                 # true: retrain the best configuration on all of train, score on test
 
 # Continue the run in hydra.run.dir from checkpoints/last.ckpt (its saved config is reused).
 resume: false

@@ -26,6 +26,7 @@ from omegaconf import DictConfig
 from src.data.datamodule import SeriesDataModule
 from src.data.series import Splits
 from src.data.transforms import with_length
+from src.data.val_split import with_validation
 from src.hardware import FP32, resolve_precision
 from src.systems.base import RepresentationSystem
 
@@ -49,8 +50,10 @@ def build_datamodule(cfg: DictConfig, loader: Callable[[], Splits] | None = None
 
     loader: what gives the splits; default the dataset config's loader (with the
     fixed-length transform of `dataset.length`). TSRep.fit passes its arrays here."""
-    if loader is None:
-        loader = with_length(instantiate(cfg.dataset.loader), cfg.dataset.get("length"))
+    if loader is None:  # dataset.val_fraction: the test split replaced by validation (searches)
+        loader = with_validation(instantiate(cfg.dataset.loader), cfg.dataset.get("val_fraction"),
+                                 int(cfg.dataset.get("val_seed") or 0))
+        loader = with_length(loader, cfg.dataset.get("length"))
     dm = SeriesDataModule(loader=loader,
                           batch_size=cfg.dataset.batch_size,
                           eval_batch_size=cfg.dataset.eval_batch_size,

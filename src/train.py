@@ -27,6 +27,7 @@ from src.run_dir import RunDir
 from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
 from src.scoring import evaluate_after_train, evaluate_run
+from src.search import SearchError, check_search, objective
 from src.sweep import SweepError, check_job_source, skip_finished
 
 
@@ -213,13 +214,19 @@ def run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float | None:
+    """One run or multirun job; in a search (hparams_search=<method>) returns the trial's
+    objective, the value the Optuna sweeper records (src.search), else None."""
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        check_search(cfg, run_dir)  # a search never reads the test set
+    except SearchError as e:
+        raise SystemExit(f"error: {e}") from None
     if skip_finished(cfg, run_dir):
         record_job(cfg, run_dir)  # results=<campaign>: a finished run not yet recorded
-        return
+        return objective(cfg, run_dir)
     if skip_recorded(cfg):
-        return
+        return objective(cfg, run_dir)
     try:
         check_job_source(cfg)
     except SweepError as e:
@@ -233,6 +240,7 @@ def main(cfg: DictConfig) -> None:
     if metrics:  # rank 0
         print(summary_line(run_dir, metrics))
         record_job(cfg, run_dir)
+    return objective(cfg, run_dir)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,17 @@
+# @package _global_
+# T-Loss's search space: learning rate, negatives per anchor K, batch size, L.
+defaults:
+  - common
+  - override /model: tloss
+  - _self_
+
+hparams:
+  method: tloss
+
+hydra:
+  sweeper:
+    params:
+      model.optimizer.lr: tag(log, interval(1e-4, 1e-2))
+      model.sampler.n_negatives: choice(1, 2, 5, 10, 20)
+      dataset.batch_size: choice(8, 16, 32, 64)
+      model.encoder.out_dim: choice(50, 100, 200)

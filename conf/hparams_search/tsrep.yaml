@@ -1,0 +1,22 @@
+# @package _global_
+# TS-Rep's search space: learning rate, crop range (fractions of the series' length), the
+# NN-positive probability p and its warm-up, batch size, representation size L.
+#   python -m src.train -m hparams_search=tsrep dataset=<name>
+defaults:
+  - common
+  - override /model: tsrep
+  - _self_
+
+hparams:
+  method: tsrep
+
+hydra:
+  sweeper:
+    params:
+      model.optimizer.lr: tag(log, interval(1e-4, 1e-2))
+      model.sampler.min_frac: interval(0.1, 0.5)
+      model.sampler.max_frac: interval(0.5, 0.9)
+      model.bank.p: interval(0.0, 1.0)
+      model.bank.warmup_epochs: int(interval(0, 100))
+      dataset.batch_size: choice(8, 16, 32, 64)
+      model.encoder.out_dim: choice(50, 100, 200)

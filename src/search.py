@@ -1,0 +1,266 @@
+"""Hyperparameter search with Hydra's Optuna sweeper: the job side and the sweep's end.
+
+    python -m src.train -m hparams_search=<method> dataset=<name> [hydra.sweeper.n_trials=N]
+
+conf/hparams_search/<method>.yaml holds a method's search space (hydra.sweeper.params) on top
+of conf/hparams_search/common.yaml: the Optuna sweeper (TPE seeded by `seed`), the budget
+(`hydra.sweeper.n_trials`, the same for every method), `dataset.val_fraction` (the
+validation split that replaces the test set: src/data/val_split.py) and SearchCallback.
+
+Each trial is one run of src.train in <sweep dir>/trial<k>. Before training, check_search
+refuses a search that could read the test set or name an objective the run does not compute;
+after it, `objective` gives the sweeper metrics.json[hparams.objective] (NaN, a failed trial
+for Optuna, when the metric is undefined). At the end SearchCallback writes
+best_overrides.txt (a ready-to-run override line), best_config.yaml, and with
+`hparams.final=true` retrains that line on the whole training set, scored on test, in
+<sweep dir>/best_final.
+
+Pruning: Hydra's Optuna sweeper launches each trial as an opaque job and only tells Optuna
+its return value, so a job cannot report intermediate values or be stopped by a pruner
+(docs/experiments.md, Hyperparameter search).
+
+train.py hooks: main() calls `check_search(cfg, run_dir)` first and returns
+`objective(cfg, run_dir)`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from src.checks import ConfigError
+from src.run_dir import RunDir
+
+BEST_OVERRIDES = "best_overrides.txt"
+BEST_CONFIG = "best_config.yaml"
+FINAL_DIR = "best_final"
+OPTUNA_RESULTS = "optimization_results.yaml"  # written by the Optuna sweeper
+# Metrics where lower is better (a search must minimise them).
+LOWER_IS_BETTER = ("dbi", "fpr95", "time_s")
+# Overrides of a trial that belong to the search, not to the configuration it found.
+SEARCH_KEYS = ("hparams_search", "hparams.", "hydra.", "dataset.val_fraction",
+               "dataset.val_seed")
+
+
+class SearchError(ConfigError):
+    """A search that could read the test set, or whose objective cannot be computed."""
+
+
+def in_search(cfg: DictConfig) -> bool:
+    """Whether cfg is a trial of a search (hparams_search=<method> sets hparams.search)."""
+    return bool(OmegaConf.select(cfg, "hparams.search", default=False))
+
+
+def lower_is_better(metric: str) -> bool:
+    """Whether a smaller value of metrics.json key `metric` is better (DBI, FPR95, times)."""
+    return metric.rsplit("/", 1)[-1].endswith(LOWER_IS_BETTER)
+
+
+def check_search(cfg: DictConfig, run_dir: str | Path) -> None:
+    """For train.py's main(), before anything else: nothing outside a search. In a search,
+    raise SearchError when the run would read the test set (no dataset.val_fraction), when
+    the model is not the one the search space is for, when hparams.objective is not a metric
+    this run computes (src.sweep.required_keys), or when hparams.direction does not suit it.
+
+    A trial folder holding a run of another configuration (a rerun into the same sweep folder
+    whose sampler proposed something else) is emptied, so the trial is trained anew rather
+    than skipped as finished."""
+    if not in_search(cfg):
+        return
+    from src.run_folder import clear_run
+    from src.sweep import required_keys
+
+    hp = cfg.hparams
+    if cfg.dataset.get("val_fraction") is None:
+        raise SearchError("a search is scored on a validation split, and "
+                          "dataset.val_fraction=null would score it on the test set; set "
+                          "dataset.val_fraction (e.g. 0.2)")
+    method = hp.get("method")
+    if method and cfg.model.name != method:
+        raise SearchError(f"hparams_search={method} is the search space of model {method}, "
+                          f"but the model is {cfg.model.name}; use "
+                          f"hparams_search={cfg.model.name} (conf/hparams_search/)")
+    available = sorted(required_keys(cfg) - {"dataset", "model", "seed"})
+    if hp.objective not in available:
+        raise SearchError(f"hparams.objective={hp.objective} is not a metric of this run; "
+                          f"choose one of {', '.join(available)}")
+    if hp.direction not in ("maximize", "minimize"):
+        raise SearchError(f"hparams.direction={hp.direction}: maximize or minimize")
+    if (hp.direction == "minimize") != lower_is_better(str(hp.objective)):
+        better = "lower" if lower_is_better(str(hp.objective)) else "higher"
+        raise SearchError(f"hparams.direction={hp.direction}, but {better} is better for "
+                          f"{hp.objective}")
+    files = RunDir(run_dir)
+    if files.run_config.is_file():
+        saved = OmegaConf.to_container(OmegaConf.load(files.run_config), resolve=False)
+        if saved != OmegaConf.to_container(cfg, resolve=False):
+            cleared = clear_run(run_dir)
+            print(f"{run_dir} held a run of another configuration; deleted its "
+                  f"{', '.join(cleared)}", flush=True)
+
+
+def objective(cfg: DictConfig, run_dir: str | Path) -> float | None:
+    """For train.py's main(): the value the Optuna sweeper records for this trial, read from
+    run_dir/metrics.json (so a trial skipped as finished gives its value too); None outside a
+    search. An undefined metric (listed in skipped_metrics) gives NaN, which Optuna records as
+    a failed trial. Raises SearchError when the run left no metrics.json."""
+    if not in_search(cfg):
+        return None
+    path = RunDir(run_dir).metrics
+    if not path.is_file():
+        raise SearchError(f"{run_dir}: no metrics.json, so no value of {cfg.hparams.objective}")
+    metrics = json.loads(path.read_text())
+    value = metrics.get(cfg.hparams.objective)
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        why = (metrics.get("skipped_metrics") or {}).get(cfg.hparams.objective, "not computed")
+        print(f"{run_dir}: {cfg.hparams.objective} is undefined ({why}); Optuna records a "
+              "failed trial", flush=True)
+        return math.nan
+    print(f"trial value: {cfg.hparams.objective} = {value:.6g} (validation split)", flush=True)
+    return float(value)
+
+
+@dataclass
+class Trial:
+    """One trial of a search folder, read back from its run folder."""
+
+    number: int
+    folder: Path
+    overrides: list[str]
+    params: dict[str, Any]
+    value: float | None
+    objective: str
+    direction: str
+    model_choice: str | None
+    notes: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return self.value is not None and math.isfinite(self.value)
+
+
+def _split(override: str) -> tuple[str, str]:
+    key, _, value = override.partition("=")
+    return key.lstrip("+~"), value
+
+
+def read_trials(sweep_dir: str | Path) -> list[Trial]:
+    """The trials of a search folder (every <sweep dir>/*/ with .hydra/hydra.yaml and
+    hparams.search in its run config), by job number; value None for a trial that left no
+    finite objective. params are the trial's values of the swept keys."""
+    trials = []
+    for hydra_file in sorted(Path(sweep_dir).glob("*/.hydra/hydra.yaml")):
+        folder = hydra_file.parents[1]
+        cfg_path = RunDir(folder).config
+        if not cfg_path.is_file():
+            continue
+        cfg = OmegaConf.load(cfg_path)
+        if not in_search(cfg):
+            continue
+        hydra = yaml.safe_load(hydra_file.read_text())["hydra"]
+        overrides = list(yaml.safe_load((folder / ".hydra" / "overrides.yaml").read_text()))
+        swept = set((hydra.get("sweeper") or {}).get("params") or {})
+        params = {}
+        for o in overrides:
+            key, value = _split(o)
+            if key in swept:
+                params[key] = yaml.safe_load(value)
+        value = None
+        metrics_path = RunDir(folder).metrics
+        if metrics_path.is_file():
+            v = json.loads(metrics_path.read_text()).get(cfg.hparams.objective)
+            value = float(v) if isinstance(v, int | float) else None
+        trials.append(Trial(int(hydra["job"]["num"]), folder, overrides, params, value,
+                            str(cfg.hparams.objective), str(cfg.hparams.direction),
+                            (hydra.get("runtime") or {}).get("choices", {}).get("model")))
+    return sorted(trials, key=lambda t: t.number)
+
+
+def best_trial(trials: list[Trial]) -> Trial:
+    """The complete trial with the best value (the first one on a tie). Raises SearchError
+    when no trial completed."""
+    done = [t for t in trials if t.complete]
+    if not done:
+        raise SearchError("no trial of this search has a value of its objective")
+    sign = -1.0 if done[0].direction == "maximize" else 1.0
+    return min(done, key=lambda t: (sign * t.value, t.number))
+
+
+def best_overrides(trial: Trial) -> list[str]:
+    """The trial's command-line overrides without the search's own (SEARCH_KEYS): model=<it>
+    first, then the dataset and every fixed override, then the found values. Run as
+    `python -m src.train <these>`: trained on the whole training set, scored on test."""
+    kept = [o for o in trial.overrides if not _split(o)[0].startswith(SEARCH_KEYS)]
+    if trial.model_choice and not any(_split(o)[0] == "model" for o in kept):
+        kept.insert(0, f"model={trial.model_choice}")
+    return kept
+
+
+def write_best(sweep_dir: str | Path) -> tuple[Trial, list[str]]:
+    """Write <sweep dir>/best_overrides.txt (one line) and best_config.yaml (objective,
+    direction, value, trial, its params and the override line); return (best trial, line)."""
+    sweep_dir = Path(sweep_dir)
+    trials = read_trials(sweep_dir)
+    best = best_trial(trials)
+    line = best_overrides(best)
+    (sweep_dir / BEST_OVERRIDES).write_text(" ".join(line) + "\n")
+    summary = {
+        "objective": best.objective, "direction": best.direction, "value": best.value,
+        "trial": best.number, "folder": str(best.folder), "params": best.params,
+        "overrides": line, "command": "python -m src.train " + " ".join(line),
+        "trials": len(trials), "complete": sum(t.complete for t in trials),
+    }
+    (sweep_dir / BEST_CONFIG).write_text(yaml.safe_dump(summary, sort_keys=False))
+    return best, line
+
+
+def final_retrain(sweep_dir: str | Path, line: list[str]) -> dict[str, Any]:
+    """Train the best override line in <sweep dir>/best_final (the whole training set, scored
+    on test; composed with the running Hydra app's config search path) and return its
+    metrics.json object."""
+    from hydra import compose
+
+    from src.train import run
+
+    cfg = compose(config_name="config", overrides=line)
+    run_dir = Path(sweep_dir) / FINAL_DIR
+    return run(cfg, run_dir)
+
+
+class SearchCallback(Callback):
+    """At the end of a search (hydra.callbacks.search in conf/hparams_search/common.yaml):
+    write best_overrides.txt and best_config.yaml into the sweep folder, print them, and
+    with hparams.final=true retrain the best configuration on the whole training set, scored
+    on test, in <sweep dir>/best_final (its scores are added to best_config.yaml)."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        try:
+            best, line = write_best(sweep_dir)
+        except SearchError as e:
+            print(f"search: {e}", flush=True)
+            return
+        print(f"search: best trial {best.number} ({best.folder.name}): {best.objective} = "
+              f"{best.value:.6g} on the validation split", flush=True)
+        print(f"search: {sweep_dir / BEST_OVERRIDES}: {' '.join(line)}", flush=True)
+        if not OmegaConf.select(config, "hparams.final", default=False):
+            print(f"search: to score it on test: python -m src.train $(cat "
+                  f"{sweep_dir / BEST_OVERRIDES})", flush=True)
+            return
+        from src.train import summary_line
+
+        metrics = final_retrain(sweep_dir, line)
+        summary = yaml.safe_load((sweep_dir / BEST_CONFIG).read_text())
+        summary["final"] = {"folder": str(sweep_dir / FINAL_DIR),
+                            best.objective: metrics.get(best.objective),
+                            "note": "trained on all of train, scored on the test set"}
+        (sweep_dir / BEST_CONFIG).write_text(yaml.safe_dump(summary, sort_keys=False))
+        print(f"search: final retrain (test set): {summary_line(sweep_dir / FINAL_DIR, metrics)}",
+              flush=True)
