@@ -522,6 +522,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not args.folder.is_dir():
         raise SystemExit(f"error: {args.folder} is not a folder")
+    from src import search_report  # a hyperparameter search folder: its own report
+    if search_report.is_search_folder(args.folder):
+        return search_report.main(args.folder)
     wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
     rows = report(args.folder, paper=args.paper, metrics=wanted)
     print(f"{len(rows)} configurations: {args.folder / 'report.md'}, "

@@ -185,3 +185,8 @@ def test_two_trial_search_writes_the_best_files_retrains_and_reports(tmp_path, c
     assert md.count("| trial | cluster_test/nmi |") == 1 and f"**{best_name}**" in md
     for name in (REPORT_MD, "search_report.csv", "search_objective.png", "search_params.png"):
         assert (sweep / name).is_file()
+    (sweep / REPORT_MD).unlink()
+    from src.report import main as report_main
+
+    report_main([str(sweep)])  # python -m src.report <search folder> dispatches here
+    assert "**Best: trial" in capsys.readouterr().out and (sweep / REPORT_MD).is_file()
