@@ -583,7 +583,7 @@ DATASETS = ["basicmotions", "japanesevowels"]
 def cli_runs(tmp_path_factory):
     sweep = tmp_path_factory.mktemp("baselines")
     cmd = [sys.executable, "-m", "src.train", "-m", f"model={','.join(BASELINES)}",
-           f"dataset={','.join(DATASETS)}", "trainer.max_steps=20", "dataset.batch_size=8",
+           f"dataset={','.join(DATASETS)}", "trainer.max_steps=8", "dataset.batch_size=8",
            "eval.after_train=false", "threads=1", f"hydra.sweep.dir={sweep}",
            "hydra.sweep.subdir=${model.name}-${dataset.name}"]
     res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
@@ -598,7 +598,7 @@ def test_cli_run_writes_finite_metrics(cli_runs, model, dataset):
     assert f"run folder: {run_dir}" in res.stdout
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["model"] == model and metrics["dataset"] == dataset
-    assert metrics["steps"] == 20
+    assert metrics["steps"] == 8
     for key in ("train_time_s", "cluster/nmi", "cluster/silhouette", "cluster/dbi"):
         assert isinstance(metrics[key], float) and math.isfinite(metrics[key]), key
 

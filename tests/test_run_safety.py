@@ -83,9 +83,11 @@ def test_resume_extends_max_steps_exactly_and_refuses_what_it_would_ignore(train
     assert resumed["global_step"] == 9
 
     # 6 steps, then 3 more on resume == 9 steps in one go (same seed, same batches).
-    straight = tmp_path / "straight"
-    res = _train(*TINY_RUN_ARGS, "trainer.max_steps=9", f"hydra.run.dir={straight}")
-    assert res.returncode == 0, res.stderr[-2000:]
+    from src.train import run as run_cli
+
+    straight = tmp_path / "straight"  # in-process: the same code path as the CLI's, no start-up
+    run_cli(compose_cfg(["paths.output_dir=unused", *TINY_RUN_ARGS, "trainer.max_steps=9"]),
+            straight)
     expected = torch.load(straight / "checkpoints" / "last.ckpt", weights_only=True)
     for key, value in expected["state_dict"].items():
         torch.testing.assert_close(resumed["state_dict"][key], value, rtol=0, atol=0, msg=key)
