@@ -2,7 +2,8 @@
 
 Per size N: a synthetic packed store of N train series (100 steps x 6 channels, float32,
 4 classes; plus min(N // 10, 10^4) test series) written by src.data.pack's write_store, then,
-in a fresh process (so that its peak RSS is this size's): a short TS-Rep training run on
+in a fresh process (so that its peak RSS is this size's): the time to draw a batch (read,
+standardise, cut the views: 100 batches, no model), a short TS-Rep training run on
 `dataset=packed` with the paper's encoder (the real DataModule, view sampler, online bank
 and Lightning loop; median step time after a warm-up), the peak RSS of that run (VmHWM),
 train-set encoding series/s (src.represent.encode_set over a random sample of the store,
@@ -133,6 +134,13 @@ def run_one(store: Path, mode: str, steps: int, warmup: int, batch: int, threads
     t0 = time.perf_counter()
     dm = build_datamodule(cfg, loader=in_memory_loader(store) if mode == "memory" else None)
     setup_s = time.perf_counter() - t0
+    loader = iter(dm.train_dataloader())  # the data path alone: read, standardise, views
+    next(loader)
+    t0 = time.perf_counter()
+    for _ in range(100):
+        next(loader)
+    loader_ms = (time.perf_counter() - t0) * 10
+    del loader
     system = build_system(cfg, dm)
     n = len(dm.train_set)
 
@@ -152,7 +160,8 @@ def run_one(store: Path, mode: str, steps: int, warmup: int, batch: int, threads
     step_s = statistics.median(np.diff(clock.marks[warmup:]))
     out: dict[str, Any] = {
         "n_train": n, "mode": mode, "batch_size": batch, "steps": steps, "threads": threads,
-        "setup_s": round(setup_s, 3), "s_per_step": round(step_s, 4),
+        "setup_s": round(setup_s, 3), "loader_ms_per_batch": round(loader_ms, 2),
+        "s_per_step": round(step_s, 4),
         "steps_per_s": round(1 / step_s, 3), "rss_after_imports_mb": round(rss_start, 1),
         "peak_rss_train_mb": round(vm_hwm_mb(), 1)}
     if mode == "memory":
@@ -211,7 +220,8 @@ def parse_sizes(text: str) -> list[int]:
 def table(rows: list[dict[str, Any]]) -> str:
     """The rows as a Markdown table."""
     cols = [("n_train", "N"), ("mode", "path"), ("store_gb", "store GB"),
-            ("write_s", "write s"), ("steps_per_s", "steps/s"),
+            ("write_s", "write s"), ("loader_ms_per_batch", "batch read ms"),
+            ("steps_per_s", "steps/s"),
             ("peak_rss_train_mb", "train peak RSS MiB"),
             ("encode_series_per_s", "encode series/s"), ("bank_refresh_s", "bank refresh s"),
             ("bank_search_s", "bank search s"), ("peak_rss_mb", "peak RSS MiB")]
@@ -296,7 +306,9 @@ def main(argv: list[str] | None = None) -> None:
         same = [r for r in rows if r["mode"] == "packed" and r["n_train"] == memory[0]["n_train"]]
         if same:
             ratio = same[0]["steps_per_s"] / memory[0]["steps_per_s"]
-            print(f"packed / in-memory steps/s at N={memory[0]['n_train']}: {ratio:.3f}")
+            print(f"packed / in-memory steps/s at N={memory[0]['n_train']}: {ratio:.3f}; "
+                  f"batch read {same[0]['loader_ms_per_batch']} ms packed, "
+                  f"{memory[0]['loader_ms_per_batch']} ms in memory")
     print(table(rows))
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -10,9 +10,12 @@ Layout of a store (written by src.data.pack, atomically):
     <dir>/<split>/labels.npy   (N,) int64 class codes into class_names (absent: unlabelled)
     <dir>/<split>/names.npy    (N,) bytes (UTF-8) series names (absent: named by index)
 
-Each .npy file opens with np.load(mmap_mode="r"): nothing is read until a series is asked
-for, so a process holds only the pages it touches (the batches it draws, the chunk it
-encodes). PackedSeries is the SeriesSet of one split: len, lengths, labels, class_names,
+Each .npy file opens with np.load(mmap_mode="r"). PackedSeries reads the values with
+os.pread (RowFile) rather than through a memory map: nothing is read until a series is
+asked for, and a process's resident memory holds only the copies it makes (a batch, an
+encoding chunk), never the file pages it touched (a map's pages, readahead included, count
+in its RSS until the kernel drops them: ~7 MB per batch of 16 series measured here).
+PackedSeries is the SeriesSet of one split: len, lengths, labels, class_names,
 name(i), and `series[i]`, a (T_i, C) array read on demand (standardised on read once the
 DataModule knows the train statistics). The DataModule computes those statistics in one
 streaming float64 pass over the train split (PackedSeries.channel_stats), or takes them from
@@ -22,6 +25,7 @@ the manifest where src.data.pack stored them.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -112,6 +116,52 @@ def _valid_rows(x: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     return rows < last[series_of_row]
 
 
+class RowFile:
+    """The rows of a 2-D .npy file, read with os.pread into fresh arrays: `rows[lo:hi]` is a
+    (hi - lo, C) array; `shape`, `dtype`, `path`. Nothing is mapped, so the process holds
+    only what it asked for; picklable (a DataLoader worker reopens the file)."""
+
+    def __init__(self, path: Path):
+        header = np.load(path, mmap_mode="r", allow_pickle=False)  # parses the header only
+        if header.ndim != 2:
+            raise DataError(f"{path}: shape {header.shape}; expected (steps, channels)")
+        self.path, self.shape, self.dtype = path, header.shape, header.dtype
+        self.offset = int(header.offset)
+        del header
+        self._fd: int | None = os.open(path, os.O_RDONLY)
+
+    ndim = 2
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, rows: slice) -> np.ndarray:
+        lo, hi, step = rows.indices(self.shape[0])
+        if step != 1:
+            raise ValueError("RowFile reads contiguous rows only")
+        out = np.empty((max(hi - lo, 0), self.shape[1]), dtype=self.dtype)
+        view, pos = memoryview(out).cast("B"), self.offset + lo * self.shape[1] * out.itemsize
+        done = 0
+        while done < len(view):
+            got = os.preadv(self._fd, [view[done:]], pos + done)
+            if got == 0:
+                raise DataError(f"{self.path}: ends before row {hi} (truncated: pack again)")
+            done += got
+        return out
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_fd"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._fd = os.open(self.path, os.O_RDONLY)
+
+    def __del__(self) -> None:
+        if getattr(self, "_fd", None) is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
 class _LazySeries(Sequence):
     """`PackedSeries.series`: item i is series i as a (T_i, C) array, read on demand."""
 
@@ -163,7 +213,7 @@ class PackedSeries:
     def __init__(self, path: str | Path, split: str, manifest: dict[str, Any] | None = None,
                  index: np.ndarray | None = None, mode: str = "raw",
                  mean: np.ndarray | None = None, std: np.ndarray | None = None,
-                 zero_padding: bool = False):
+                 zero_padding: bool = False, opened: dict[str, Any] | None = None):
         self.path = Path(path).expanduser()
         self.split = split
         self.manifest = manifest if manifest is not None else read_manifest(self.path)
@@ -181,7 +231,7 @@ class PackedSeries:
         self.mode, self.zero_padding = mode, zero_padding
         self.mean = None if mean is None else np.asarray(mean, dtype=np.float64)
         self.std = None if std is None else np.asarray(std, dtype=np.float64)
-        self._open()
+        self._open(opened)
 
     # -- files -------------------------------------------------------------------------
     def _file(self, name: str) -> Path:
@@ -199,9 +249,21 @@ class PackedSeries:
         except (OSError, ValueError) as e:
             raise DataError(f"{file}: not a readable .npy array ({e})") from None
 
-    def _open(self) -> None:
-        self.values = self._load("values")
-        self.offsets = self._load("offsets")
+    def _open(self, opened: dict[str, Any] | None = None) -> None:
+        """Open the split's files (or share those of the view `opened` came from)."""
+        if opened is not None:
+            self.values, self.offsets = opened["values"], opened["offsets"]
+            self._labels, self._names = opened["labels"], opened["names"]
+            self._all_lengths = all_lengths = opened["lengths"]
+            self._lengths = all_lengths if self.index is None else all_lengths[self.index]
+            return
+        if not self._file("values").is_file():
+            self._load("values")  # the error naming the missing file
+        try:
+            self.values = RowFile(self._file("values"))
+        except (OSError, ValueError) as e:
+            raise DataError(f"{self._file('values')}: not a readable .npy array ({e})") from None
+        self.offsets = np.array(self._load("offsets"))  # (N + 1,) int64 in memory
         n, c = int(self.info["n_series"]), int(self.manifest["channels"])
         if self.values.ndim != 2 or self.values.shape[1] != c:
             raise DataError(f"{self._file('values')}: shape {self.values.shape}; the manifest "
@@ -215,6 +277,7 @@ class PackedSeries:
             i = int(np.flatnonzero(all_lengths < 1)[0])
             raise DataError(f"{self._file('offsets')}: series {i} has length "
                             f"{all_lengths[i]}; the offsets are corrupt")
+        self._all_lengths = all_lengths
         self._lengths = all_lengths if self.index is None else all_lengths[self.index]
         labels = self._load("labels", required=False)
         self._labels = None if labels is None else np.asarray(labels)
@@ -224,7 +287,7 @@ class PackedSeries:
 
     def __getstate__(self) -> dict[str, Any]:  # DataLoader workers: reopen, never copy
         state = dict(self.__dict__)
-        for key in ("values", "offsets", "_lengths", "_labels", "_names"):
+        for key in ("values", "offsets", "_lengths", "_all_lengths", "_labels", "_names"):
             state.pop(key, None)
         return state
 
@@ -278,13 +341,13 @@ class PackedSeries:
         return str(j) if self._names is None else bytes(self._names[j]).decode("utf-8")
 
     def raw(self, i: int) -> np.ndarray:
-        """Series i as stored, (T_i, C), a memory-mapped view (nothing copied)."""
+        """Series i as stored, (T_i, C), read from the file (a fresh array)."""
         j = self.row(i)
         return self.values[int(self.offsets[j]):int(self.offsets[j + 1])]
 
     def read(self, i: int) -> np.ndarray:
         """Series i, (T_i, C), in this view's mode (see the class), checked."""
-        x = np.array(self.raw(i))
+        x = self.raw(i)
         bad = ~np.isfinite(x)
         if bad.any():
             t, c = np.argwhere(bad)[0]
@@ -300,8 +363,10 @@ class PackedSeries:
 
     # -- views --------------------------------------------------------------------------
     def _view(self, **changes: Any) -> PackedSeries:
+        opened = {"values": self.values, "offsets": self.offsets, "labels": self._labels,
+                  "names": self._names, "lengths": self._all_lengths}
         args = {"index": self.index, "mode": self.mode, "mean": self.mean, "std": self.std,
-                "zero_padding": self.zero_padding, **changes}
+                "zero_padding": self.zero_padding, "opened": opened, **changes}
         return PackedSeries(self.path, self.split, self.manifest, **args)
 
     def take(self, idx: np.ndarray | Sequence[int]) -> PackedSeries:
