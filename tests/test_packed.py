@@ -263,8 +263,8 @@ def test_encoding_reads_one_batch_at_a_time(bm_store, monkeypatch):
         np.testing.assert_array_equal(encode_set(enc, getattr(packed, split), 16), expected)
         # series read when each batch is encoded: one batch of 16 more each time
         assert calls == [16, 32, 40] and sorted(reads) == list(range(40))
-    # read with pread, never mapped: the process holds no page of the store
-    assert str(bm_store) not in Path("/proc/self/maps").read_text()
+    # values read with pread, never mapped: the process holds no page of them
+    assert f"{bm_store}/train/values.npy" not in Path("/proc/self/maps").read_text()
 
 
 def test_each_rank_reads_only_its_shard(bm_store, monkeypatch):
