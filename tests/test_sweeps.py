@@ -394,6 +394,23 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
         pytest.skip(f"conf/model/{missing[0]}.yaml is not written yet")
 
 
+def test_submitit_local_launcher_runs_a_two_job_sweep(tmp_path, capsys):
+    """The SLURM path without a cluster: submitit's local executor runs each job in its own
+    process, as sbatch would, with the same sweep callback (summary, finished-run check)."""
+    extra = [*TINY, "eval.after_train=false", "callbacks.clusterability=null", *TINY_CNN,
+             *SMALL_L]
+    args = ["hydra/launcher=submitit_local", "seed=0,1", f"hydra.sweep.dir={tmp_path}", *extra,
+            _exclude(extra)]
+    _multirun(args)
+    out = capsys.readouterr().out
+    assert "sweep: 2 jobs: 0 skipped (finished before), 2 finished now, 0 not finished" in out
+    jobs = _jobs(args)
+    assert [j.run_dir.name for j in jobs] == ["seed0", "seed1"] and all(j.finished for j in jobs)
+    assert len(list((tmp_path / ".submitit").glob("*/*_log.out"))) == 2  # one process each
+    seeds = {json.loads((j.run_dir / "metrics.json").read_text())["seed"] for j in jobs}
+    assert seeds == {0, 1}
+
+
 # --- the source guard: a job refuses code or configs changed since its sweep started ------
 
 def test_check_source_names_changed_new_and_deleted_files(tmp_path):
