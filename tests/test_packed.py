@@ -81,6 +81,8 @@ def test_round_trip_keeps_every_value_label_and_name(tmp_path, bm_store):
                for a, b in zip(store.train.series, s.series, strict=True))
     assert list(store.train.names) == s.names and store.train.name(7) == "run_7.csv"
     assert np.array_equal(store.train.labels, s.labels)
+    both = store.train.series + store.test.series  # what DTW-1NN's 10-fold CV concatenates
+    assert len(both) == 60 and np.array_equal(both[31], s.series[1])
     # A view of rows: lazy, same numbers; pickled (DataLoader workers) without its data.
     view = store.train.take([4, 2])
     assert np.array_equal(view.series[1], s.series[2]) and view.name(0) == "run_4.csv"
@@ -295,7 +297,7 @@ def test_each_rank_reads_only_its_shard(bm_store, monkeypatch):
     assert not seen[0] & seen[1]
 
 
-@pytest.mark.slow  # two processes importing torch on 2 shared cores: about a minute
+@pytest.mark.slow  # two processes importing torch on 2 shared cores: 27-57 s here
 def test_train_cli_under_ddp_on_a_packed_store_keeps_the_single_process_bank(
         tmp_path, bm_store):
     from src.build import build_datamodule, build_system

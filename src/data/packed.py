@@ -179,6 +179,10 @@ class _LazySeries(Sequence):
     def __iter__(self) -> Iterator[np.ndarray]:
         return (self.owner.read(i) for i in range(len(self)))
 
+    def __add__(self, other: Sequence) -> list[np.ndarray]:
+        """Both sets' series in memory (`train.series + test.series`, as DTW's CV does)."""
+        return list(self) + list(other)
+
 
 class _LazyNames(Sequence):
     """`PackedSeries.names`: item i is the name of series i (str)."""
