@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
+import os
+import runpy
 import subprocess
 import sys
+import traceback
+import warnings
 from pathlib import Path
+from unittest.mock import patch
 
 import pytest
 import torch
@@ -63,3 +71,44 @@ TIMES = ("eval_time_s", "train_time_s", "steps_per_s")
 def untimed(metrics: dict) -> dict:
     """A metrics.json object without its wall-clock times (which differ between reruns)."""
     return {k: v for k, v in metrics.items() if k not in TIMES}
+
+
+def train_cli(*args: str) -> subprocess.CompletedProcess:
+    """`python -m src.train <args>` run in this process, as the command line runs it (Hydra's
+    own main: argument parsing, run folder, logging), without an interpreter start-up
+    (~4-10 s of importing torch and Lightning per call on 2 cores).
+
+    Returns what subprocess.run(..., capture_output=True, text=True) would: returncode 0 on
+    success; a SystemExit's message goes to stderr with returncode 1, as the interpreter
+    prints it; any other exception is printed as a Traceback (returncode 1). Hydra's global
+    state, the root logger and the working directory are restored afterwards.
+    """
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    out, err = io.StringIO(), io.StringIO()
+    root = logging.getLogger()
+    handlers, level, cwd = root.handlers[:], root.level, os.getcwd()
+    code = 0
+    with patch.object(sys, "argv", ["src/train.py", *args]), contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err), warnings.catch_warnings():
+        try:
+            os.chdir(REPO)
+            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
+        except SystemExit as e:
+            if isinstance(e.code, int) or e.code is None:
+                code = e.code or 0
+            else:
+                print(e.code, file=sys.stderr)
+                code = 1
+        except Exception:  # what the interpreter would print for an escaped exception
+            traceback.print_exc()
+            code = 1
+        finally:
+            os.chdir(cwd)
+            GlobalHydra.instance().clear()
+            HydraConfig.instance().cfg = None
+            root.handlers[:] = handlers
+            root.setLevel(level)
+    return subprocess.CompletedProcess(["src.train", *args], code, out.getvalue(),
+                                       err.getvalue())

@@ -16,7 +16,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,7 +27,7 @@ import pandas as pd
 import pytest
 import torch
 
-from tests.conftest import REPO, compose_cfg
+from tests.conftest import compose_cfg, train_cli
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -960,8 +959,7 @@ def test_bad_input(case: Case, tmp_path: Path, request: pytest.FixtureRequest,
 
 
 def _cli(case: Case, ctx: Ctx) -> None:
-    res = subprocess.run([sys.executable, "-m", "src.train", *case.build(ctx)], cwd=REPO,
-                         capture_output=True, text=True, timeout=300)
+    res = train_cli(*case.build(ctx))  # Hydra's own command line, in this process
     output = res.stdout + res.stderr
     if case.raises is None:
         assert res.returncode == 0, res.stderr[-3000:]

@@ -10,7 +10,7 @@ import time
 
 import torch
 
-from tests.conftest import REPO
+from tests.conftest import REPO, train_cli
 
 # BasicMotions: 40 train series, batch 8 -> 5 steps per epoch; NN active from epoch 2.
 SHORT = ["trainer.max_steps=30", "model.bank.warmup_epochs=2", "eval.after_train=false",
@@ -28,9 +28,10 @@ def _metrics(run_dir) -> dict:
 
 def test_killed_run_resumes_to_the_same_metrics_and_runs_are_deterministic(tmp_path):
     full, again, killed = tmp_path / "full", tmp_path / "again", tmp_path / "killed"
-    for run in (full, again):
-        subprocess.run(_cmd(run), cwd=REPO, check=True, capture_output=True, timeout=600)
-    assert _metrics(full) == _metrics(again)  # same seed, same metrics.json (times aside)
+    res = train_cli(*_cmd(full)[3:])  # in this process ...
+    assert res.returncode == 0, res.stderr[-2000:]
+    subprocess.run(_cmd(again), cwd=REPO, check=True, capture_output=True, timeout=600)
+    assert _metrics(full) == _metrics(again)  # ... and in a fresh one: same metrics (times aside)
 
     proc = subprocess.Popen(_cmd(killed, "checkpoint.every_n_steps=7"), cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -41,25 +42,20 @@ def test_killed_run_resumes_to_the_same_metrics_and_runs_are_deterministic(tmp_p
     proc.wait()
     step = torch.load(ckpt, weights_only=True)["global_step"]
     assert 7 <= step < 30 and not (killed / "metrics.json").exists()
-    res = subprocess.run([sys.executable, "-m", "src.train", "resume=true",
-                          f"hydra.run.dir={killed}"], cwd=REPO, capture_output=True, text=True,
-                         timeout=600)
+    res = train_cli("resume=true", f"hydra.run.dir={killed}")
     assert res.returncode == 0, res.stderr[-2000:]
     assert _metrics(killed) == _metrics(full)
 
 
 def test_resume_without_a_checkpoint_is_one_clear_line(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "src.train", "resume=true",
-                          f"hydra.run.dir={tmp_path / 'none'}"], cwd=REPO, capture_output=True,
-                         text=True, timeout=300)
+    res = train_cli("resume=true", f"hydra.run.dir={tmp_path / 'none'}")
     assert res.returncode != 0
     assert "resume=true" in res.stderr and "Traceback" not in res.stderr
 
 
 def test_non_finite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_path):
     run = tmp_path / "nan"
-    res = subprocess.run(_cmd(run, "model.optimizer.lr=1e20", "checkpoint.every_n_steps=1"),
-                         cwd=REPO, capture_output=True, text=True, timeout=600)
+    res = train_cli(*_cmd(run, "model.optimizer.lr=1e20", "checkpoint.every_n_steps=1")[3:])
     assert res.returncode != 0
     assert "non-finite training loss" in res.stderr and "at step" in res.stderr
     assert "Traceback" not in res.stderr

@@ -6,22 +6,20 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 
-from tests.conftest import REPO, TINY_RUN_ARGS, compose_cfg
+from tests.conftest import TINY_RUN_ARGS, compose_cfg, train_cli
 
 
 def _copy(run: Path, tmp_path: Path, name: str = "run") -> Path:
     return Path(shutil.copytree(run, tmp_path / name))
 
 
-def _train(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "src.train", *args], cwd=REPO, text=True,
-                          capture_output=True, timeout=600, env=env)
+def _train(*args: str) -> subprocess.CompletedProcess:
+    return train_cli(*args)
 
 
 def _snapshot(run: Path) -> dict[str, bytes]:
