@@ -92,6 +92,7 @@ def train_cli(*args: str) -> subprocess.CompletedProcess:
     code = 0
     with patch.object(sys, "argv", ["src/train.py", *args]), contextlib.redirect_stdout(out), \
             contextlib.redirect_stderr(err), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*found in sys.modules", RuntimeWarning)  # runpy's
         try:
             os.chdir(REPO)
             runpy.run_module("src.train", run_name="__main__", alter_sys=False)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from tests.conftest import REPO
+from tests.conftest import REPO, train_cli
 
 # The command-line entry points: they sit on top and only import downwards.
 ENTRY_POINTS = {"src.train", "src.evaluate", "src.encode", "src.export", "src.report",
@@ -209,27 +209,23 @@ system: {_target_: newmethod.NTXentSystem, _partial_: true}
 """
 
 
-def test_a_new_method_is_its_loss_views_system_and_config(tmp_path):
+def test_a_new_method_is_its_loss_views_system_and_config(tmp_path, monkeypatch):
     """docs/architecture.md's worked example, for real: a method written outside src/ and
     conf/ (its module on PYTHONPATH, its config on Hydra's search path) trains, checkpoints
     and is scored by the unchanged src.train."""
     import json
-    import os
-    import subprocess
-    import sys
 
     (tmp_path / "newmethod.py").write_text(NEW_METHOD)
     (tmp_path / "conf" / "model").mkdir(parents=True)
     (tmp_path / "conf" / "model" / "ntxent.yaml").write_text(NEW_CONFIG)
     run = tmp_path / "run"
-    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"}
-    res = subprocess.run(
-        [sys.executable, "-m", "src.train", f"hydra.searchpath=[file://{tmp_path / 'conf'}]",
-         "model=ntxent", "trainer.max_steps=4", "model.encoder.channels=8",
-         "model.encoder.depth=2", "model.encoder.reduced_size=8", "model.encoder.out_dim=4",
-         "dataset.batch_size=8", "threads=1", "callbacks.clusterability=null",
-         f"hydra.run.dir={run}"], cwd=REPO, env=env, capture_output=True, text=True,
-        timeout=600)
+    monkeypatch.syspath_prepend(str(tmp_path))  # newmethod.py importable, as by PYTHONPATH
+    res = train_cli(
+        f"hydra.searchpath=[file://{tmp_path / 'conf'}]",
+        "model=ntxent", "trainer.max_steps=4", "model.encoder.channels=8",
+        "model.encoder.depth=2", "model.encoder.reduced_size=8", "model.encoder.out_dim=4",
+        "dataset.batch_size=8", "threads=1", "callbacks.clusterability=null",
+        "eval.plots=false", f"hydra.run.dir={run}")
     assert res.returncode == 0, res.stderr[-3000:]
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["model"] == "ntxent" and metrics["steps"] == 4

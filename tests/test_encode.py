@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,6 @@ from src.data.series import SeriesSet
 from src.data.standardise import standardise
 from src.encode import main
 from src.represent import encode_series, encode_set
-from tests.conftest import REPO
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -44,18 +41,17 @@ def _ragged(series: list[np.ndarray], seed: int = 0) -> list[np.ndarray]:
 
 
 def test_cli_npz_varying_length_to_npy_matches_the_training_pipeline(trained_run, reference,
-                                                                     tmp_path):
+                                                                     tmp_path, capsys):
     series = _ragged(reference[0][:12])
     data = np.full((len(series), 100, 6), np.nan, dtype=np.float32)  # NaN end padding
     for i, x in enumerate(series):
         data[i, :len(x)] = x
     np.savez(tmp_path / "new.npz", data=data)
     out = tmp_path / "z.npy"
-    res = subprocess.run([sys.executable, "-m", "src.encode", f"run_dir={trained_run}",
-                          f"input={tmp_path / 'new.npz'}", f"output={out}", "threads=1"],
-                         cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-3000:]
-    assert "encoded 12 series (6 channels, lengths" in res.stdout
+    capsys.readouterr()
+    main([f"run_dir={trained_run}", f"input={tmp_path / 'new.npz'}", f"output={out}",
+          "threads=1"])  # the command line's main, in this process
+    assert "encoded 12 series (6 channels, lengths" in capsys.readouterr().out
     z = np.load(out)
     assert z.shape == (12, 4) and z.dtype == np.float32
     np.testing.assert_allclose(z, _expected(reference, series), atol=1e-6)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -23,7 +21,7 @@ from src.evaluation.anomaly import (
 from src.evaluation.classify import C_GRID, classify, fit_svm
 from src.evaluation.cluster import clusterability
 from src.evaluation.tasks import evaluate_representations
-from tests.conftest import REPO, compose_cfg, untimed
+from tests.conftest import compose_cfg, untimed
 
 EVAL_ALL = {"nominal_class": "a", "classify": True, "cv10": True}
 
@@ -257,8 +255,10 @@ ALL_KEYS = {f"{p}/{k}" for p in ("cluster", "cluster_test") for k in ("nmi", "si
             } | {"anomaly/f1", "anomaly/auroc", "anomaly/fpr95", "classify/acc"}
 
 
-def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identically(tmp_path):
+def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identically(tmp_path,
+                                                                                  capsys):
     from src.evaluate import evaluate_run
+    from src.evaluate import main as evaluate_cli
     from src.train import train
 
     run = tmp_path / "tsrep"
@@ -269,11 +269,10 @@ def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identicall
     (run / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
     train(cfg, run)
     trained = json.loads((run / "metrics.json").read_text())
-    cmd = [sys.executable, "-m", "src.evaluate", f"run_dir={run}"]
-    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
+    capsys.readouterr()
+    evaluate_cli([f"run_dir={run}"])  # the command line's main, in this process
     metrics = json.loads((run / "metrics.json").read_text())
-    assert json.loads(res.stdout) == metrics
+    assert json.loads(capsys.readouterr().out) == metrics
     for key, value in trained.items():  # merged, not replaced
         if not key.startswith("cluster/") and key != "eval_time_s":
             assert metrics[key] == value, key

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import lightning as L
 import numpy as np
@@ -13,7 +11,7 @@ import pytest
 import torch
 
 from src.train import build_datamodule, build_system
-from tests.conftest import REPO, compose_cfg
+from tests.conftest import compose_cfg, train_cli
 
 
 class _Record(L.Callback):
@@ -68,10 +66,9 @@ def test_without_nn_the_bank_is_never_used():
 
 def _run_cli(tmp_path, dataset: str, extra: list[str] = ()):
     run_dir = tmp_path / dataset
-    cmd = [sys.executable, "-m", "src.train", f"dataset={dataset}", "trainer.max_steps=30",
-           "model.bank.warmup_epochs=2", "callbacks.clusterability.every_n_epochs=2",
-           f"hydra.run.dir={run_dir}", *extra]
-    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    res = train_cli(f"dataset={dataset}", "trainer.max_steps=30", "model.bank.warmup_epochs=2",
+                    "callbacks.clusterability.every_n_epochs=2", "threads=1",
+                    f"hydra.run.dir={run_dir}", *extra)
     assert res.returncode == 0, res.stderr[-3000:]
     return run_dir, res
 
