@@ -7,7 +7,9 @@ name: borealtc
 root: data/borealtc
 sensors: [imu, pro]       # any subset
 windows: 1.7              # window duration in s (upstream 1.7, non-overlapping); null = whole runs
-split: run                # run: stratified split of runs (honest) | window_kfold: upstream 5-fold over windows
+partition: null           # s; upstream 5: cut runs into 5 s partitions first, windows inside them
+balance: false            # with partition: upstream's class-balancing per-class stride (docs/data.md)
+split: run                # run: stratified split of runs (honest) | window_kfold: 5-fold over windows (over partitions if set)
 fold: 0                   # test fold of window_kfold, 0..4
 loader:
   _target_: src.data.borealtc.load_borealtc
@@ -17,9 +19,12 @@ loader:
   windows: ${..windows}
   split: ${..split}
   fold: ${..fold}
+  partition: ${..partition}
+  balance: ${..balance}
   classes: [ASPHALT, FLOORING, ICE, SANDY_LOAM, SNOW]
-  rate: 50.0              # Hz of the common grid (upstream downsamples the IMU to 50 Hz)
-  stride: null            # s between window starts; null = windows
+  rate: 50.0              # Hz of the common grid (upstream's windowing counts IMU samples at 100 Hz)
+  stride: null            # s between window starts; null = windows (upstream 0.1 with balance)
+  span: common            # common: time all sensors cover | imu: the IMU's span (upstream)
   test_fraction: 0.3      # of the runs of each class (split: run)
   split_seed: 0
   n_folds: 5

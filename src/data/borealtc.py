@@ -6,7 +6,14 @@ grid at `rate` Hz over the time span that all of them cover, by linear interpola
 channel. Channels: wx wy wz ax ay az (imu), then curL curR velL velR (pro).
 
 A run missing a file of a requested sensor is skipped: a warning names the file and the run
-id goes to `Splits.skipped`. So is a run shorter than one window.
+id goes to `Splits.skipped`. So is a run shorter than one window (or one partition).
+
+Upstream's own pipeline (norlab-ulaval/BorealTC, `utils/preprocessing.py`) does not cut 1.7 s
+windows from whole runs: `partition_data` first cuts each run into non-overlapping 5 s
+partitions of IMU samples (the per-class counts it reports, 111 / 423 / 450 / 126 / 281, are
+these partitions), draws the stratified 5 folds over the partitions, and `augment_data` then
+slides 1.7 s windows inside each partition with a per-class stride that balances the classes
+("homogeneous" augmentation). `partition`, `balance` and `span` reproduce that as options.
 """
 
 from __future__ import annotations
@@ -67,11 +74,17 @@ def read_sensor_csv(path: Path, columns: list[str]) -> tuple[np.ndarray, np.ndar
     return time, values[:, 1:]
 
 
-def fuse(streams: list[tuple[np.ndarray, np.ndarray]], rate: float) -> np.ndarray:
+def fuse(streams: list[tuple[np.ndarray, np.ndarray]], rate: float,
+         span_of: int | None = None) -> np.ndarray:
     """(T, sum C) float64 channels of all streams, linearly interpolated on a grid at `rate`
-    Hz over the span that every stream covers. T = 0 when the streams do not overlap."""
-    t0 = max(t[0] for t, _ in streams)
-    t1 = min(t[-1] for t, _ in streams)
+    Hz over the span that every stream covers (span_of=None), or over the span of stream
+    `span_of` alone, the other streams held at their first / last value outside their own
+    span. T = 0 when the streams do not overlap."""
+    if span_of is None:
+        t0 = max(t[0] for t, _ in streams)
+        t1 = min(t[-1] for t, _ in streams)
+    else:
+        t0, t1 = streams[span_of][0][0], streams[span_of][0][-1]
     if t1 < t0:
         return np.zeros((0, sum(v.shape[1] for _, v in streams)), dtype=np.float64)
     grid = t0 + np.arange(int(np.floor((t1 - t0) * rate + 1e-9)) + 1) / rate
@@ -83,7 +96,8 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
                   sensors: list[str] | None = None, rate: float = 50.0,
                   windows: float | None = 1.7, stride: float | None = None,
                   split: str = "run", test_fraction: float = 0.3, split_seed: int = 0,
-                  fold: int = 0, n_folds: int = 5) -> Splits:
+                  fold: int = 0, n_folds: int = 5, partition: float | None = None,
+                  balance: bool = False, span: str = "common") -> Splits:
     """BorealTC windows (or whole runs) with a split by run or the upstream window k-fold.
 
     root:      folder with one sub-folder per terrain; default data/borealtc.
@@ -91,12 +105,23 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
     sensors:   subset of [imu, pro]; default both.
     rate:      Hz of the common time grid (50: the upstream IMU rate after downsampling).
     windows:   window duration in s (1.7 upstream; round(windows * rate) steps, incomplete
-               last windows dropped); null = each whole run is one varying-length series.
+               last windows dropped); null = each whole run (or each partition) is one series.
     stride:    s between window starts; null = windows (non-overlapping).
     split:     run: a stratified split of the runs (test_fraction, split_seed), every window
-               of a run on the same side; window_kfold: upstream stratified k-fold over
-               windows (StratifiedKFold(n_folds, shuffle, random_state=split_seed)), test
-               set = fold `fold`.
+               of a run on the same side; window_kfold: upstream stratified k-fold
+               (StratifiedKFold(n_folds, shuffle, random_state=split_seed)) over windows, or
+               over partitions when `partition` is set (as upstream), test set = fold `fold`.
+    partition: null (default): windows are cut from the whole run. A duration in s (5
+               upstream): each run is first cut into non-overlapping partitions of
+               round(partition * rate) steps (an incomplete last one dropped) and windows are
+               cut inside each partition, never across two.
+    balance:   with `partition`: upstream's "homogeneous" augmentation. With P partition
+               steps, W window steps and H stride steps, class c (n_c partitions, n_min in
+               the smallest class) gets k_c = floor((P - W) // H * n_min / n_c) windows per
+               partition (at least 1), started every (P - W) // k_c steps from 0.
+    span:      common (default): the time every chosen sensor covers. imu: the IMU's own
+               span, the wheel channels held at their first / last value outside theirs
+               (upstream partitions the IMU record and looks the wheels up by nearest time).
     """
     classes = list(classes) if classes is not None else list(CLASSES)
     sensors = list(sensors) if sensors is not None else ["imu", "pro"]
@@ -108,6 +133,14 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
         raise DataError(f"borealtc: fold {fold} outside 0..{n_folds - 1}")
     if rate <= 0:
         raise DataError(f"borealtc: rate must be positive, got {rate}")
+    if span not in ("common", "imu") or (span == "imu" and "imu" not in sensors):
+        raise DataError(f"borealtc: span must be 'common' or 'imu' (with imu among the sensors), "
+                        f"got {span!r} with sensors {sensors}")
+    if partition is not None and partition <= 0:
+        raise DataError(f"borealtc: partition must be a positive duration in s, got {partition}")
+    if balance and (partition is None or windows is None):
+        raise DataError("borealtc: balance needs a partition and windows (upstream: partition 5, "
+                        "windows 1.7, stride 0.1)")
     root = resolve_root(root if root is not None else "data/borealtc")
     win = None if windows is None else int(round(windows * rate))
     hop = win if stride is None else int(round(stride * rate))
@@ -115,8 +148,14 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
         raise DataError(f"borealtc: windows {windows} s / stride {stride} s at {rate} Hz "
                         "give less than one step")
 
-    series, raw, names, run_of, skipped = [], [], [], [], []
-    n_runs = 0
+    part = None if partition is None else int(round(partition * rate))
+    if part is not None and (part < 1 or (win is not None and win > part)):
+        raise DataError(f"borealtc: partition {partition} s at {rate} Hz is {part} steps, "
+                        f"shorter than one window of {win}")
+    cut = part if part is not None else win  # the shortest piece a run must hold
+    what = "partition" if part is not None else "window"
+
+    kept, skipped = [], []  # kept: (terrain, run id, fused (T, C), piece offsets)
     for terrain in classes:
         folder = root / terrain
         if not folder.is_dir():
@@ -133,24 +172,49 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
                               stacklevel=2)
                 skipped.append(run_id)
                 continue
-            fused = fuse([read_sensor_csv(paths[s], COLUMNS[s]) for s in sensors], rate)
-            if win is None:
-                starts = [0] if len(fused) else []
-                length = len(fused)
+            fused = fuse([read_sensor_csv(paths[s], COLUMNS[s]) for s in sensors], rate,
+                         span_of=sensors.index("imu") if span == "imu" else None)
+            if part is not None:
+                pieces = [k * part for k in range(len(fused) // part)]
             else:
-                starts = list(range(0, len(fused) - win + 1, hop))
-                length = win
-            if not starts:
+                pieces = [0] if len(fused) and (win is None or len(fused) >= win) else []
+            if not pieces:
                 warnings.warn(f"borealtc: skipping run {run_id}: {len(fused)} fused steps, "
-                              f"shorter than one window of {win}", stacklevel=2)
+                              f"shorter than one {what} of {cut}", stacklevel=2)
                 skipped.append(run_id)
                 continue
+            kept.append((terrain, run_id, fused, pieces))
+
+    # window offsets inside a partition, per class (None: every `hop` steps of the piece)
+    n_parts = {c: sum(len(p) for t, _, _, p in kept if t == c) for c in classes}
+    offsets = dict.fromkeys(classes)
+    if balance:
+        n_min = min(n for n in n_parts.values() if n) if any(n_parts.values()) else 0
+        for c in classes:
+            if n_parts[c]:
+                k = max(1, (part - win) // hop * n_min // n_parts[c])
+                offsets[c] = [(part - win) // k * j for j in range(k)]
+
+    series, raw, names, run_of, part_of = [], [], [], [], []
+    n_piece = 0
+    for n_run, (terrain, run_id, fused, pieces) in enumerate(kept):
+        size = part if part is not None else len(fused)
+        for p0 in pieces:
+            if win is None:
+                starts, length = [p0], size
+            elif offsets[terrain] is None:
+                starts, length = list(range(p0, p0 + size - win + 1, hop)), win
+            else:
+                starts, length = [p0 + o for o in offsets[terrain]], win
             for k in starts:
                 series.append(fused[k:k + length])
                 raw.append(terrain)
-                names.append(run_id if win is None else f"{run_id}@{k / rate:.2f}s")
-                run_of.append(n_runs)
-            n_runs += 1
+                whole_run = win is None and part is None
+                names.append(run_id if whole_run else f"{run_id}@{k / rate:.2f}s")
+                run_of.append(n_run)
+                part_of.append(n_piece)
+            n_piece += 1
+    n_runs = len(kept)
     if not series:
         raise DataError(f"{root}: no usable run in {classes} (skipped: {skipped})")
     source = f"{root} ({'+'.join(sensors)}, {rate:g} Hz)"
@@ -169,8 +233,18 @@ def load_borealtc(root: str | Path | None = None, classes: list[str] | None = No
         from sklearn.model_selection import StratifiedKFold
 
         folds = StratifiedKFold(n_splits=n_folds, shuffle=True, random_state=split_seed)
-        train_idx, test_idx = list(folds.split(np.zeros(len(labels)), labels))[fold]
-        how = f"window {n_folds}-fold, fold {fold}, seed {split_seed}"
+        if part is None:
+            train_idx, test_idx = list(folds.split(np.zeros(len(labels)), labels))[fold]
+            how = f"window {n_folds}-fold, fold {fold}, seed {split_seed}"
+        else:  # upstream: the folds are drawn over partitions, windows follow theirs
+            part_of = np.array(part_of)
+            part_labels = np.zeros(n_piece, dtype=np.int64)
+            part_labels[part_of] = labels
+            train_p, _ = list(folds.split(np.zeros(n_piece), part_labels))[fold]
+            in_train = np.isin(part_of, train_p)
+            train_idx, test_idx = np.flatnonzero(in_train), np.flatnonzero(~in_train)
+            how = (f"{n_folds}-fold over {partition:g} s partitions, fold {fold}, "
+                   f"seed {split_seed}")
     return Splits(train=subset(full, train_idx, f"{source} train ({how})"),
                   test=subset(full, test_idx, f"{source} test ({how})"),
                   skipped=skipped)
