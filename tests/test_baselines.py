@@ -583,8 +583,8 @@ DATASETS = ["basicmotions", "japanesevowels"]
 def cli_runs(tmp_path_factory):
     sweep = tmp_path_factory.mktemp("baselines")
     cmd = [sys.executable, "-m", "src.train", "-m", f"model={','.join(BASELINES)}",
-           f"dataset={','.join(DATASETS)}", "trainer.max_steps=8", "dataset.batch_size=8",
-           "eval.after_train=false", "threads=1", f"hydra.sweep.dir={sweep}",
+           f"dataset={','.join(DATASETS)}", "trainer.max_steps=8", "trainer.log_every_n_steps=4",
+           "dataset.batch_size=8", "eval.after_train=false", "threads=1", f"hydra.sweep.dir={sweep}",
            "hydra.sweep.subdir=${model.name}-${dataset.name}"]
     res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
     return sweep, res
