@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 CHECKPOINT = "last.ckpt"
 # The configuration folder of the package (Hydra's config_path in src.train is "../conf").
@@ -69,3 +70,14 @@ class RunDir:
 
     def __str__(self) -> str:
         return str(self.path)
+
+
+def summary_line(run_dir: Path, metrics: dict[str, Any]) -> str:
+    """One line: run folder and headline metrics."""
+    keys = ["cluster/nmi", "cluster/silhouette", "cluster/dbi", "anomaly/auroc", "classify/acc"]
+    parts = [f"{k} {metrics[k]:.3f}" for k in keys if isinstance(metrics.get(k), float)]
+    if metrics.get("skipped_metrics"):
+        parts.append(f"({len(metrics['skipped_metrics'])} metrics skipped: see metrics.json "
+                     "skipped_metrics)")
+    return (f"run folder: {run_dir} | {metrics['steps']} steps in {metrics['train_time_s']:.0f} s"
+            f" | " + " ".join(parts))

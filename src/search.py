@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +38,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from src.checks import ConfigError
-from src.run_dir import RunDir
+from src.run_dir import RunDir, summary_line
 
 BEST_OVERRIDES = "best_overrides.txt"
 BEST_CONFIG = "best_config.yaml"
@@ -221,17 +223,20 @@ def write_best(sweep_dir: str | Path) -> tuple[Trial, list[str]]:
     return best, line
 
 
-def final_retrain(sweep_dir: str | Path, line: list[str]) -> dict[str, Any]:
+def final_retrain(sweep_dir: str | Path, line: list[str],
+                  searchpath: list[str] | None = None) -> dict[str, Any]:
     """Train the best override line in <sweep dir>/best_final (the whole training set, scored
-    on test; composed with the running Hydra app's config search path) and return its
-    metrics.json object."""
-    from hydra import compose
-
-    from src.train import run
-
-    cfg = compose(config_name="config", overrides=line)
+    on test) and return its metrics.json object. It runs as `python -m src.train <line>` in a
+    child process, exactly as a user would rerun it (with the running app's extra config
+    search path, if any)."""
     run_dir = Path(sweep_dir) / FINAL_DIR
-    return run(cfg, run_dir)
+    extra = [f"hydra.searchpath=[{','.join(searchpath)}]"] if searchpath else []
+    cmd = [sys.executable, "-m", "src.train", *line, *extra, f"hydra.run.dir={run_dir}"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SearchError(f"the final retrain failed ({' '.join(cmd[1:])}):\n"
+                          f"{res.stderr.strip()[-2000:]}")
+    return json.loads(RunDir(run_dir).metrics.read_text())
 
 
 class SearchCallback(Callback):
@@ -254,9 +259,12 @@ class SearchCallback(Callback):
             print(f"search: to score it on test: python -m src.train $(cat "
                   f"{sweep_dir / BEST_OVERRIDES})", flush=True)
             return
-        from src.train import summary_line
-
-        metrics = final_retrain(sweep_dir, line)
+        try:
+            metrics = final_retrain(sweep_dir, line,
+                                    list(OmegaConf.select(config, "hydra.searchpath") or []))
+        except SearchError as e:
+            print(f"search: {e}", flush=True)
+            return
         summary = yaml.safe_load((sweep_dir / BEST_CONFIG).read_text())
         summary["final"] = {"folder": str(sweep_dir / FINAL_DIR),
                             best.objective: metrics.get(best.objective),

@@ -23,7 +23,7 @@ from src.io import write_json_atomic
 from src.kinds import is_learned
 from src.loggers import build_loggers, log_final
 from src.records import code_version, record_job, skip_recorded
-from src.run_dir import RunDir
+from src.run_dir import RunDir, summary_line
 from src.run_folder import check_fresh, clear_run
 from src.runs import RunError, read_checkpoint
 from src.scoring import evaluate_after_train, evaluate_run
@@ -187,17 +187,6 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         metrics = evaluate_run(run_dir, cfg=cfg, system=system, datamodule=dm)
     log_final(loggers, run_dir, metrics)  # metrics.json and the plots to the trackers
     return metrics
-
-
-def summary_line(run_dir: Path, metrics: dict[str, Any]) -> str:
-    """One line: run folder and headline metrics."""
-    keys = ["cluster/nmi", "cluster/silhouette", "cluster/dbi", "anomaly/auroc", "classify/acc"]
-    parts = [f"{k} {metrics[k]:.3f}" for k in keys if isinstance(metrics.get(k), float)]
-    if metrics.get("skipped_metrics"):
-        parts.append(f"({len(metrics['skipped_metrics'])} metrics skipped: see metrics.json "
-                     "skipped_metrics)")
-    return (f"run folder: {run_dir} | {metrics['steps']} steps in {metrics['train_time_s']:.0f} s"
-            f" | " + " ".join(parts))
 
 
 def run(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:

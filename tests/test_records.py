@@ -230,7 +230,7 @@ def test_identity_ignores_order_launcher_threads_and_data_paths():
 
 def test_first_format_records_are_read_and_never_matched():
     found, problems = records.read_records(REPO / "results" / "bank_modes" / "runs.jsonl")
-    assert problems == [] and len(found) == 45
+    assert problems == [] and len(found) == 44  # 45 lines less one duplicate (a0a6025)
     assert {r["code"]["commit"] for r in found} == {"2a30956", "9a52f11"}
     assert all(r["code"]["source_hash"] is None and r["threads"] == 1 for r in found)
     seed0 = [r for r in found if r["seed"] == 0]

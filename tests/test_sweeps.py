@@ -394,6 +394,14 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
         pytest.skip(f"conf/model/{missing[0]}.yaml is not written yet")
 
 
+def test_a_seed_only_sweep_stays_inside_its_folder(tmp_path):
+    # override_dirname is empty here: the job folders must not become /seed0, /seed1
+    jobs = _jobs(["seed=0,1", f"hydra.sweep.dir={tmp_path}"])
+    assert [j.run_dir for j in jobs] == [tmp_path / "seed0", tmp_path / "seed1"]
+    jobs = _jobs(["seed=3", "trainer.max_steps=7", f"hydra.sweep.dir={tmp_path}"])
+    assert [j.run_dir for j in jobs] == [tmp_path / "trainer.max_steps=7" / "seed3"]
+
+
 def test_submitit_local_launcher_runs_a_two_job_sweep(tmp_path, capsys):
     """The SLURM path without a cluster: submitit's local executor runs each job in its own
     process, as sbatch would, with the same sweep callback (summary, finished-run check)."""
@@ -405,7 +413,8 @@ def test_submitit_local_launcher_runs_a_two_job_sweep(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "sweep: 2 jobs: 0 skipped (finished before), 2 finished now, 0 not finished" in out
     jobs = _jobs(args)
-    assert [j.run_dir.name for j in jobs] == ["seed0", "seed1"] and all(j.finished for j in jobs)
+    assert [j.run_dir for j in jobs] == [tmp_path / "seed0", tmp_path / "seed1"]
+    assert all(j.finished for j in jobs)
     assert len(list((tmp_path / ".submitit").glob("*/*_log.out"))) == 2  # one process each
     seeds = {json.loads((j.run_dir / "metrics.json").read_text())["seed"] for j in jobs}
     assert seeds == {0, 1}

@@ -2,7 +2,9 @@ run:
   dir: ${paths.root}/${dataset.name}/${model.name}/${now:%Y-%m-%d_%H-%M-%S}_seed${seed}
 sweep:
   dir: ${paths.root}/multirun/${now:%Y-%m-%d_%H-%M-%S}
-  subdir: ${hydra.job.override_dirname}/seed${seed}
+  # "./" keeps the folder inside sweep.dir when no override is left in the name
+  # (`-m 'seed=range(5)'` alone: override_dirname is empty, and "/seed0" would be the root)
+  subdir: ./${hydra.job.override_dirname}/seed${seed}
 job:
   chdir: false
   config:
