@@ -329,7 +329,9 @@ def _metrics_mtimes(folder: Path) -> dict[Path, int]:
 
 
 def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
-    extra = TINY + TINY_CNN + SMALL_L
+    # clusterability only (what Table 8 reports): no SVM grid, no anomaly detection
+    extra = [*TINY, *TINY_CNN, *SMALL_L, "dataset.eval.classify=false",
+             "dataset.eval.nominal_class=null"]
     args = ["experiment=ablation", "dataset=japanesevowels", "seed=0,1",
             f"hydra.sweep.dir={tmp_path}", *extra, _exclude(extra)]
     _multirun(args)
