@@ -27,6 +27,7 @@ from torch import nn
 
 from src.data.series import SeriesSet, Splits, strip_trailing_nan
 from src.data.standardise import standardise, to_float32
+from src.models.bank import BANK_MODES
 from src.run_dir import CONF
 
 SAVE_FORMAT = "tsrep-api/1"
@@ -71,7 +72,7 @@ LIMITS: dict[str, tuple[tuple[type, ...], float | None, float | None, bool]] = {
     "standardise": (_BOOL, None, None, False), "seed": (_INT, 0, None, False),
     "threads": (_INT, 1, None, False), "accelerator": (_STR, None, None, False),
 }
-CHOICES = {"bank_mode": ("epoch", "online", "previous_epoch")}
+CHOICES = {"bank_mode": BANK_MODES}
 
 
 def check_param(name: str, value: Any) -> None:

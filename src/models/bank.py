@@ -16,6 +16,11 @@ from torch import Tensor, nn
 
 from src import hardware
 
+# How the NN bank is filled (model.bank.mode; docs/fidelity.md): the train set re-encoded at
+# each epoch end, positive crops written batch by batch (the reference), or the crops of the
+# previous epoch.
+BANK_MODES = ("epoch", "online", "previous_epoch")
+
 SEARCHES = ("torch", "faiss")
 
 # faiss's loader logs each SIMD build it could not load (ModuleNotFoundError lines at INFO,

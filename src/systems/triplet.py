@@ -11,7 +11,7 @@ from torch import Tensor, nn
 
 from src.callbacks.train_reps import gather_rows
 from src.data.sampling_order import step_generator
-from src.models.bank import NNBank
+from src.models.bank import BANK_MODES, NNBank
 from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
 from src.systems.base import RepresentationSystem
@@ -19,7 +19,6 @@ from src.systems.checks import require_finite
 
 log = logging.getLogger(__name__)
 
-BANK_MODES = ("epoch", "online", "previous_epoch")
 WARMUP_RULES = ("paper", "reference")
 
 
