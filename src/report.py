@@ -119,13 +119,17 @@ def _read_yaml(path: Path) -> Any:
         return None
 
 
+def _read_json_object(path: Path) -> dict[str, Any]:
+    """A JSON object file's content; {} when it is absent, unreadable or not an object."""
+    try:
+        value = json.loads(path.read_text()) if path.exists() else {}
+    except (OSError, ValueError):
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
 def _read_run(path: Path) -> Run:
-    metrics: dict[str, Any] = {}
-    if (path / "metrics.json").exists():
-        try:
-            metrics = json.loads((path / "metrics.json").read_text())
-        except (OSError, ValueError):
-            metrics = {}
+    metrics = _read_json_object(path / "metrics.json")
     overrides = _read_yaml(path / ".hydra" / "overrides.yaml") or []
     hydra = (_read_yaml(path / ".hydra" / "hydra.yaml") or {}).get("hydra", {})
     choices = {k: str(v) for k, v in (hydra.get("runtime", {}).get("choices") or {}).items()
@@ -140,13 +144,7 @@ def _read_run(path: Path) -> Run:
             done = finished(path)
         except Exception:  # a config this version cannot read: metrics.json decides
             pass
-    env: dict[str, Any] = {}
-    if (path / "environment.json").exists():
-        try:
-            env = json.loads((path / "environment.json").read_text())
-        except (OSError, ValueError):
-            env = {}
-    env = env if isinstance(env, dict) else {}
+    env = _read_json_object(path / "environment.json")
     code = env.pop("code", None) or {}
     return Run(path, metrics, [str(o) for o in overrides], choices,
                int(job) if isinstance(job, int) else None, report_metrics, done, env, code,

@@ -73,6 +73,33 @@ def untimed(metrics: dict) -> dict:
     return {k: v for k, v in metrics.items() if k not in TIMES}
 
 
+@contextlib.contextmanager
+def _src_train_in_process(argv: list[str]):
+    """sys.argv set for `python -m src.train <argv>` for the body, which runs the module;
+    Hydra's global state, the root logger, the warning filters and the working directory are
+    restored afterwards, so in-process runs leave nothing behind for the other tests."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    root = logging.getLogger()
+    handlers, level, cwd = root.handlers[:], root.level, os.getcwd()
+    with patch.object(sys, "argv", ["src/train.py", *argv]), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*found in sys.modules", RuntimeWarning)  # runpy's
+        try:
+            os.chdir(REPO)
+            yield
+        finally:
+            os.chdir(cwd)
+            GlobalHydra.instance().clear()
+            HydraConfig.instance().cfg = None
+            root.handlers[:] = handlers
+            root.setLevel(level)
+
+
+def _run_src_train() -> None:
+    runpy.run_module("src.train", run_name="__main__", alter_sys=False)
+
+
 def train_cli(*args: str) -> subprocess.CompletedProcess:
     """`python -m src.train <args>` run in this process, as the command line runs it (Hydra's
     own main: argument parsing, run folder, logging), without an interpreter start-up
@@ -80,22 +107,14 @@ def train_cli(*args: str) -> subprocess.CompletedProcess:
 
     Returns what subprocess.run(..., capture_output=True, text=True) would: returncode 0 on
     success; a SystemExit's message goes to stderr with returncode 1, as the interpreter
-    prints it; any other exception is printed as a Traceback (returncode 1). Hydra's global
-    state, the root logger and the working directory are restored afterwards.
+    prints it; any other exception is printed as a Traceback (returncode 1).
     """
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.hydra_config import HydraConfig
-
     out, err = io.StringIO(), io.StringIO()
-    root = logging.getLogger()
-    handlers, level, cwd = root.handlers[:], root.level, os.getcwd()
     code = 0
-    with patch.object(sys, "argv", ["src/train.py", *args]), contextlib.redirect_stdout(out), \
-            contextlib.redirect_stderr(err), warnings.catch_warnings():
-        warnings.filterwarnings("ignore", ".*found in sys.modules", RuntimeWarning)  # runpy's
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            _src_train_in_process(list(args)):
         try:
-            os.chdir(REPO)
-            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
+            _run_src_train()
         except SystemExit as e:
             if isinstance(e.code, int) or e.code is None:
                 code = e.code or 0
@@ -105,11 +124,19 @@ def train_cli(*args: str) -> subprocess.CompletedProcess:
         except Exception:  # what the interpreter would print for an escaped exception
             traceback.print_exc()
             code = 1
-        finally:
-            os.chdir(cwd)
-            GlobalHydra.instance().clear()
-            HydraConfig.instance().cfg = None
-            root.handlers[:] = handlers
-            root.setLevel(level)
     return subprocess.CompletedProcess(["src.train", *args], code, out.getvalue(),
                                        err.getvalue())
+
+
+def multirun(args: list[str]) -> None:
+    """`python -m src.train -m <args>` in this process (output left to capsys); a non-zero
+    exit fails the test. One BLAS thread: the GMM's tiny linear algebra crawls when BLAS
+    threads contend."""
+    from threadpoolctl import threadpool_limits
+
+    with _src_train_in_process(["-m", *args]), threadpool_limits(1):
+        warnings.simplefilter("ignore")
+        try:
+            _run_src_train()
+        except SystemExit as e:
+            assert not e.code, f"multirun failed: {e}"

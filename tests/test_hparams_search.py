@@ -6,12 +6,7 @@ best line on test, and src.report reads the folder."""
 from __future__ import annotations
 
 import json
-import logging
-import runpy
-import sys
-import warnings
 from pathlib import Path
-from unittest.mock import patch
 
 import numpy as np
 import pytest
@@ -22,7 +17,7 @@ from src import search
 from src.build import build_datamodule
 from src.data.series import DataError, SeriesSet, Splits
 from src.data.val_split import validation_split, with_validation
-from tests.conftest import CONF, compose_cfg
+from tests.conftest import CONF, compose_cfg, multirun
 
 pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="hydra-optuna-sweeper")
 
@@ -120,33 +115,11 @@ def test_every_method_has_a_search_space_with_the_same_budget():
     assert budgets == {20}
 
 
-def _multirun(args: list[str]) -> None:
-    """`python -m src.train -m <args>` in this process (as tests/test_sweeps.py does)."""
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.hydra_config import HydraConfig
-    from threadpoolctl import threadpool_limits
-
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    with patch.object(sys, "argv", ["src/train.py", "-m", *args]), \
-            warnings.catch_warnings(), threadpool_limits(1):
-        warnings.simplefilter("ignore")
-        try:
-            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
-        except SystemExit as e:
-            assert not e.code, f"multirun failed: {e}"
-        finally:
-            GlobalHydra.instance().clear()
-            HydraConfig.instance().cfg = None
-            root.handlers[:] = handlers
-            root.setLevel(level)
-
-
 def test_two_trial_search_writes_the_best_files_retrains_and_reports(tmp_path, capsys,
                                                                       one_thread):
     sweep = tmp_path / "search"
-    _multirun(["hparams_search=tsrep", "dataset=basicmotions", "hydra.sweeper.n_trials=2",
-               "hparams.final=true", f"hydra.sweep.dir={sweep}", *TINY])
+    multirun(["hparams_search=tsrep", "dataset=basicmotions", "hydra.sweeper.n_trials=2",
+              "hparams.final=true", f"hydra.sweep.dir={sweep}", *TINY])
     trials = {p.name: json.loads((p / "metrics.json").read_text())
               for p in sorted(sweep.glob("trial*"))}
     assert list(trials) == ["trial0", "trial1"]

@@ -5,11 +5,7 @@ the report from records equal to the report from the run folders, the mixing war
 from __future__ import annotations
 
 import json
-import logging
 import multiprocessing
-import runpy
-import sys
-import warnings
 from pathlib import Path
 from unittest.mock import patch
 
@@ -17,7 +13,7 @@ import pytest
 
 from src import records
 from src.report import _read_run, from_records, report
-from tests.conftest import REPO
+from tests.conftest import REPO, multirun
 
 # Smallest runs: one step, a one-layer CNN with L = 4, one thread, no downstream evaluation.
 TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
@@ -26,28 +22,6 @@ TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_ep
 EXCLUDE = ("hydra.job.config.override_dirname.exclude_keys=[seed,results,results_root,"
            + ",".join(o.split("=")[0] for o in TINY) + "]")
 HASH = "a" * 40  # the src/ + conf/ hash these tests pretend (other sessions edit the tree)
-
-
-def _multirun(args: list[str]) -> None:
-    """`python -m src.train -m <args>` in this process (no interpreter start-up)."""
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.hydra_config import HydraConfig
-    from threadpoolctl import threadpool_limits
-
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-    with patch.object(sys, "argv", ["src/train.py", "-m", *args]), \
-            warnings.catch_warnings(), threadpool_limits(1):
-        warnings.simplefilter("ignore")
-        try:
-            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
-        except SystemExit as e:
-            assert not e.code, f"multirun failed: {e}"
-        finally:
-            GlobalHydra.instance().clear()
-            HydraConfig.instance().cfg = None
-            root.handlers[:] = handlers
-            root.setLevel(level)
 
 
 def _args(sweep_dir: Path, results: Path, seeds: str = "0,1") -> list[str]:
@@ -61,7 +35,7 @@ def campaign(tmp_path_factory):
     the later tests read it)."""
     base = tmp_path_factory.mktemp("records")
     with patch.object(records, "source_hash", lambda root=None: HASH):
-        _multirun(_args(base / "sweep", base / "results"))
+        multirun(_args(base / "sweep", base / "results"))
     return base
 
 
@@ -81,7 +55,7 @@ def test_a_multirun_records_its_jobs_then_skips_them_and_retrains_on_other_code(
     # the same sweep into a new folder (another machine, no outputs/): both jobs are skipped
     # by their records, without training
     with patch.object(records, "source_hash", lambda root=None: HASH):
-        _multirun(_args(campaign / "again", campaign / "results"))
+        multirun(_args(campaign / "again", campaign / "results"))
     out = capsys.readouterr().out
     assert f"sweep: 2 jobs in {campaign / 'again'}; 0 already finished, skipped, 2 " \
            f"recorded in {runs}, skipped" in out
@@ -95,7 +69,7 @@ def test_a_multirun_records_its_jobs_then_skips_them_and_retrains_on_other_code(
 
     # src/ or conf/ changed: the record is not this job's; it trains and is recorded anew
     with patch.object(records, "source_hash", lambda root=None: "b" * 40):
-        _multirun(_args(campaign / "new_code", campaign / "results", seeds="0"))
+        multirun(_args(campaign / "new_code", campaign / "results", seeds="0"))
     out = capsys.readouterr().out
     assert f"not skipped: {runs} line 1 records this job with code aaaaaaaaaa" in out
     assert len(list((campaign / "new_code").rglob("metrics.json"))) == 1

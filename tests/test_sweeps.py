@@ -6,10 +6,7 @@ from __future__ import annotations
 import csv
 import inspect
 import json
-import logging
 import math
-import runpy
-import sys
 import warnings
 from pathlib import Path
 from unittest.mock import patch
@@ -24,7 +21,7 @@ from src import paper_numbers, sweep
 from src.data import transforms
 from src.data.series import SeriesSet, Splits
 from src.report import report
-from tests.conftest import CONF
+from tests.conftest import CONF, multirun
 
 EXPERIMENTS = ["paper_clustering", "paper_anomaly", "paper_classification", "ablation",
                "training_time"]
@@ -300,30 +297,6 @@ def test_paper_numbers_are_transcribed():
 
 # --- tiny real multiruns -------------------------------------------------------------------
 
-def _multirun(args: list[str]) -> None:
-    """`python -m src.train -m <args>` in this process (saves the interpreter start-up)."""
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.hydra_config import HydraConfig
-    from threadpoolctl import threadpool_limits
-
-    root = logging.getLogger()
-    handlers, level = root.handlers[:], root.level
-
-    # One BLAS thread: the GMM's tiny linear algebra crawls when BLAS threads contend.
-    with patch.object(sys, "argv", ["src/train.py", "-m", *args]), \
-            warnings.catch_warnings(), threadpool_limits(1):
-        warnings.simplefilter("ignore")
-        try:
-            runpy.run_module("src.train", run_name="__main__", alter_sys=False)
-        except SystemExit as e:
-            assert not e.code, f"multirun failed: {e}"
-        finally:  # leave no Hydra state or log files behind for the other tests
-            GlobalHydra.instance().clear()
-            HydraConfig.instance().cfg = None
-            root.handlers[:] = handlers
-            root.setLevel(level)
-
-
 def _metrics_mtimes(folder: Path) -> dict[Path, int]:
     return {p: p.stat().st_mtime_ns for p in folder.rglob("metrics.json")}
 
@@ -334,7 +307,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
              "dataset.eval.nominal_class=null"]
     args = ["experiment=ablation", "dataset=japanesevowels", "seed=0,1",
             f"hydra.sweep.dir={tmp_path}", *extra, _exclude(extra)]
-    _multirun(args)
+    multirun(args)
     jobs = _jobs(args)
     assert len(jobs) == 10 and all(j.finished for j in jobs)
     out = capsys.readouterr().out
@@ -355,7 +328,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
         pytest.skip("train.py's main() does not call src.sweep.skip_finished yet "
                     "(the 3-line patch in src/sweep.py's docstring): rerun not tested")
     before = _metrics_mtimes(tmp_path)
-    _multirun(args)
+    multirun(args)
     out = capsys.readouterr().out
     assert "10 already finished, skipped" in out
     assert out.count("skipped (finished)") == 10
@@ -365,7 +338,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
     # an unfinished job (metrics.json lost) is the only one run again
     lost = jobs[3].run_dir / "metrics.json"
     lost.unlink()
-    _multirun(args)
+    multirun(args)
     out = capsys.readouterr().out
     assert "9 already finished" in out and "1 finished now" in out
     assert lost.exists() and sweep.finished(jobs[3].run_dir)
@@ -377,7 +350,7 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
     args = ["experiment=paper_clustering", "dataset=basicmotions", f"model={','.join(methods)}",
             "seed=0", f"hydra.sweep.dir={tmp_path / 'clustering'}", *TINY, *SMALL_L,
             _exclude(TINY + SMALL_L)]
-    _multirun(args)
+    multirun(args)
     rows = report(tmp_path / "clustering")
     assert [r.paper_row for r in rows] == methods
     assert all(r.stats("cluster/nmi")[2] == 1 for r in rows)
@@ -386,7 +359,7 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
     args = ["experiment=paper_classification", "dataset=basicmotions",
             "classification=tsrep_l512,dtw_knn", "seed=0",
             f"hydra.sweep.dir={tmp_path / 'classification'}", *extra, _exclude(extra)]
-    _multirun(args)
+    multirun(args)
     rows = report(tmp_path / "classification")
     assert [r.paper_row for r in rows] == ["classification/tsrep_l512",
                                            "classification/dtw_knn"]
@@ -411,7 +384,7 @@ def test_submitit_local_launcher_runs_a_two_job_sweep(tmp_path, capsys):
              *SMALL_L]
     args = ["hydra/launcher=submitit_local", "seed=0,1", f"hydra.sweep.dir={tmp_path}", *extra,
             _exclude(extra)]
-    _multirun(args)
+    multirun(args)
     out = capsys.readouterr().out
     assert "sweep: 2 jobs: 0 skipped (finished before), 2 finished now, 0 not finished" in out
     jobs = _jobs(args)
@@ -471,9 +444,9 @@ def test_a_multirun_job_refuses_source_changed_since_the_sweep_started(tmp_path)
     with patch.object(sweep, "record_source", record_then_edit), \
             pytest.raises(AssertionError, match=r"error: the code or configs .* changed since "
                                                 r"this multirun started \(src/train\.py\)"):
-        _multirun(args)
+        multirun(args)
     assert not list(tmp_path.rglob("metrics.json"))
 
-    _multirun(args)  # a rerun records the tree as it is now, and runs
+    multirun(args)  # a rerun records the tree as it is now, and runs
     assert len(list(tmp_path.rglob("metrics.json"))) == 1
     sweep.check_source(tmp_path)
