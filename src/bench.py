@@ -31,7 +31,7 @@ from src.data.series import SeriesSet
 from src.hardware import cpu_info
 from src.losses.triplet import triplet_loss
 from src.models.buckets import encode_bucketed
-from src.models.encoder import CausalCNNEncoder
+from src.models.encoder import CausalCNNEncoder, live_taps
 from src.models.reference import reference_forward
 from src.represent import encode_set
 from src.sampling.tsrep import TSRepSampler
@@ -94,7 +94,7 @@ def encoder_flops(encoder: CausalCNNEncoder, lengths: list[int]) -> float:
         for block in encoder.network:
             for conv in (block.conv1, block.conv2):
                 w = conv.conv.weight
-                taps = conv.kernel_size if conv.dilation < t else 1
+                taps = live_taps(conv.kernel_size, conv.dilation, t)
                 total += 2.0 * w.shape[0] * w.shape[1] * taps * t
             if isinstance(block.residual, torch.nn.Conv1d):
                 total += 2.0 * block.residual.in_channels * block.residual.out_channels * t

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
+import torch.nn.functional as F
 
 from src.data.batch import pad_series
 from src.models.encoder import CausalCNNEncoder
@@ -56,6 +58,31 @@ def test_one_by_one_collapse_is_exact():
         fast = enc.features(x)
         ref = reference_features(enc, x).float()
     torch.testing.assert_close(fast, ref, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("length", [1, 2, 3, 4, 5, 8, 9, 16, 17])
+def test_dead_taps_are_dropped_exactly(length):
+    """k = 3, dilation 4: at T <= 4 one tap is live (1x1), at 5 <= T <= 8 two, from T = 9 all
+    three. The trimmed convolution equals the full causal one (left pad 8) in values and in
+    the gradients of the weight-norm parameters (the dropped taps still get theirs through
+    the norm)."""
+    from src.models.encoder import CausalConv1d, live_taps
+
+    assert [live_taps(3, 4, t) for t in (1, 4, 5, 8, 9, 100)] == [1, 1, 2, 2, 3, 3]
+    torch.manual_seed(0)
+    conv = CausalConv1d(3, 5, 3, dilation=4)
+    x = torch.randn(2, 3, length)
+    outs, grads = [], []
+    for forward in (conv, lambda v: F.conv1d(F.pad(v, (8, 0)), conv.conv.weight,
+                                             conv.conv.bias, dilation=4)):
+        conv.zero_grad()
+        out = forward(x)
+        (out * torch.linspace(-1, 1, length)).sum().backward()
+        outs.append(out.detach())
+        grads.append([p.grad.clone() for p in conv.parameters()])
+    torch.testing.assert_close(outs[0], outs[1], rtol=0, atol=1e-6)
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
 def test_causality_output_never_sees_the_future(small_encoder):

@@ -5,7 +5,8 @@ Inputs are right-zero-padded batches x (B, T, C) with lengths (B,). Convolutions
 runs over valid steps only: a series' representation inside a padded batch equals its
 representation alone. A convolution whose dilation reaches past the padded length T sees
 only padding through every tap but the newest, so it is computed exactly as a 1x1 convolution
-with the newest tap's weights.
+with the newest tap's weights; more generally, the taps that reach before the start at every
+step (`live_taps`) are dropped, which changes no value and saves their FLOPs.
 
 Layout: inside `features` the activations are (B, C, 1, T) tensors in channels-last memory
 (B, T, C), the input's own layout, and every convolution is a (1, k) conv2d on them. The
@@ -32,6 +33,13 @@ def conv_any(x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1,
     return F.conv1d(x, weight, bias, padding=padding, dilation=dilation)
 
 
+def live_taps(kernel_size: int, dilation: int, length: int) -> int:
+    """How many of a causal convolution's taps can read a valid step of a (padded) length:
+    tap j of k reads x[t - (k - 1 - j) * dilation], which is left padding for every t < length
+    once (k - 1 - j) * dilation >= length. The newest taps are the live ones."""
+    return min(kernel_size, (length - 1) // dilation + 1)
+
+
 class CausalConv1d(nn.Module):
     """Weight-normalised causal Conv1d on (B, C_in, [1,] T) -> (B, C_out, [1,] T)."""
 
@@ -42,12 +50,16 @@ class CausalConv1d(nn.Module):
         self.dilation = dilation
 
     def forward(self, x: Tensor) -> Tensor:
-        reach = (self.kernel_size - 1) * self.dilation
         weight = self.conv.weight  # (C_out, C_in, k), recomputed from the weight-norm parameters
-        if self.dilation >= x.shape[-1]:
+        taps = live_taps(self.kernel_size, self.dilation, x.shape[-1])
+        if taps == 1:
             # Every tap but the newest reads left padding: exactly a 1x1 convolution.
             return conv_any(x, weight[:, :, -1:], self.conv.bias)
-        return conv_any(F.pad(x, (reach, 0)), weight, self.conv.bias, self.dilation)
+        if taps < self.kernel_size:
+            # The oldest taps read left padding at every step: drop them (exact).
+            weight = weight[:, :, self.kernel_size - taps:]
+        return conv_any(F.pad(x, ((taps - 1) * self.dilation, 0)), weight, self.conv.bias,
+                        self.dilation)
 
 
 class Projection(nn.Conv1d):
