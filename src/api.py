@@ -25,6 +25,7 @@ from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, Transfo
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
+from src.checks import RANGES
 from src.data.series import SeriesSet, Splits, strip_trailing_nan
 from src.data.standardise import standardise, to_float32
 from src.models.bank import BANK_MODES
@@ -57,40 +58,25 @@ PARAMS: dict[str, str] = {
 }
 _ABSENT = object()
 
-# What each constructor argument accepts (checked by TSRep.config, i.e. at fit, as sklearn
-# asks): (type, lowest, highest, lowest excluded); None = no bound.
-_INT, _REAL, _BOOL, _STR = (int,), (int, float), (bool,), (str,)
-LIMITS: dict[str, tuple[tuple[type, ...], float | None, float | None, bool]] = {
-    "max_steps": (_INT, 1, None, False), "out_dim": (_INT, 1, None, False),
-    "channels": (_INT, 1, None, False), "depth": (_INT, 1, None, False),
-    "reduced_size": (_INT, 1, None, False), "kernel_size": (_INT, 1, None, False),
-    "negative_slope": (_REAL, 0, None, False), "min_frac": (_REAL, 0, 1, True),
-    "max_frac": (_REAL, 0, 1, True), "lr": (_REAL, 0, None, True),
-    "nn_enabled": (_BOOL, None, None, False), "nn_p": (_REAL, 0, 1, False),
-    "nn_warmup_epochs": (_INT, 0, None, False), "bank_mode": (_STR, None, None, False),
-    "batch_size": (_INT, 2, None, False), "eval_batch_size": (_INT, 1, None, False),
-    "standardise": (_BOOL, None, None, False), "seed": (_INT, 0, None, False),
-    "threads": (_INT, 1, None, False), "accelerator": (_STR, None, None, False),
-}
+# The arguments that are not numbers; every numeric one is checked against the range of the
+# config key it sets (src/checks.py RANGES, the one place for those limits).
+TYPES: dict[str, type] = {"nn_enabled": bool, "standardise": bool, "bank_mode": str,
+                          "accelerator": str}
 CHOICES = {"bank_mode": BANK_MODES}
 
 
 def check_param(name: str, value: Any) -> None:
     """ValueError naming the TSRep argument when `value` is of the wrong type or range."""
-    types, low, high, open_low = LIMITS[name]
-    ok = isinstance(value, (*types, *((np.integer,) if int in types else ()),
-                            *((np.floating,) if float in types else ())))
-    if ok and bool not in types and isinstance(value, bool):
-        ok = False
-    if not ok:
-        kind = " or ".join(t.__name__ for t in types)
-        raise ValueError(f"TSRep({name}={value!r}): expected {kind}")
-    if name in CHOICES and value not in CHOICES[name]:
-        raise ValueError(f"TSRep({name}={value!r}): choose one of {list(CHOICES[name])}")
-    if low is not None and (value <= low if open_low else value < low):
-        raise ValueError(f"TSRep({name}={value!r}): must be {'>' if open_low else '>='} {low}")
-    if high is not None and value > high:
-        raise ValueError(f"TSRep({name}={value!r}): must be <= {high}")
+    if name in TYPES:
+        if not isinstance(value, TYPES[name]):
+            raise ValueError(f"TSRep({name}={value!r}): expected {TYPES[name].__name__}")
+        if name in CHOICES and value not in CHOICES[name]:
+            raise ValueError(f"TSRep({name}={value!r}): choose one of {list(CHOICES[name])}")
+        return
+    limits = RANGES[PARAMS[name]]
+    problem = limits.problem(value)
+    if problem:
+        raise ValueError(f"TSRep({name}={value!r}): {problem} ({limits.why})")
 
 
 @functools.lru_cache(maxsize=16)

@@ -10,6 +10,7 @@ Both raise ConfigError (a DataError, so every entry point reports it as one line
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,32 +24,70 @@ class ConfigError(DataError):
     """A config value that cannot give a run; the message names the key and the value."""
 
 
-def _int(cfg: DictConfig, key: str, minimum: int, why: str, allow_none: bool = False) -> None:
-    value = OmegaConf.select(cfg, key, default=None)
-    if value is None and allow_none:
-        return
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{key}={value!r}: must be an integer ({why})")
-    if value < minimum:
-        raise ConfigError(f"{key}={value}: must be at least {minimum} ({why})")
+@dataclass(frozen=True)
+class Range:
+    """What a numeric config value accepts: an integer or any real, in [low, high] ((low, high]
+    when open_low; high None = no upper bound); `why` ends the error message."""
+
+    integer: bool
+    low: float
+    high: float | None = None
+    open_low: bool = False
+    why: str = ""
+    allow_none: bool = False
+    trained_only: bool = True  # checked only for models that Lightning trains
+
+    def problem(self, value: Any) -> str | None:
+        """Why value is refused (None when accepted), without the key: 'must be ...'."""
+        if value is None and self.allow_none:
+            return None
+        real = isinstance(value, (int, float, np.integer, np.floating))
+        if isinstance(value, bool) or not real or (
+                self.integer and not isinstance(value, (int, np.integer))):
+            return "must be an integer" if self.integer else "must be a number"
+        if self.integer and self.high is None:
+            return f"must be at least {self.low}" if value < self.low else None
+        if (value <= self.low if self.open_low else value < self.low) or (
+                self.high is not None and value > self.high):
+            high = self.high if self.high is not None else "inf"
+            return f"must lie in {'(' if self.open_low else '['}{self.low}, {high}]"
+        return None
 
 
-def _real(cfg: DictConfig, key: str, low: float, high: float | None, why: str,
-          open_low: bool = False) -> None:
-    """ConfigError unless the value at key (when the config has it) is a number in range."""
-    value = OmegaConf.select(cfg, key, default=None)
-    if value is None:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{key}={value!r}: must be a number ({why})")
-    if (value <= low if open_low else value < low) or (high is not None and value > high):
-        bounds = f"{'(' if open_low else '['}{low}, {high if high is not None else 'inf'}]"
-        raise ConfigError(f"{key}={value}: must lie in {bounds} ({why})")
-
-
-# Encoder sizes that must be positive integers, where a model's encoder has them.
-ENCODER_SIZES = ("out_dim", "channels", "depth", "reduced_size", "kernel_size", "hidden_dim",
-                 "hidden_size")
+# Every numeric config value that check_config refuses out of range: the one place for these
+# limits (src/api.py's TSRep arguments are checked against the same table).
+_SIZE = "an encoder size"
+_FRAC = "a fraction of the shortest series"
+RANGES: dict[str, Range] = {
+    "seed": Range(True, 0, why="the seed of every random draw", trained_only=False),
+    "threads": Range(True, 1, why="torch intra-op threads; null keeps torch's default",
+                     allow_none=True, trained_only=False),
+    "dataset.eval_batch_size": Range(True, 1, why="series per encoding batch",
+                                     trained_only=False),
+    "eval.svm_jobs": Range(True, 1, why="processes for the SVM grid", allow_none=True,
+                           trained_only=False),
+    "eval.svm_max_iter": Range(True, 1, why="libsvm iterations per fit", allow_none=True,
+                               trained_only=False),
+    "dataset.batch_size": Range(True, 2, why="the triplet and contrastive losses draw their "
+                                "negatives from the other series of a batch"),
+    "trainer.max_steps": Range(True, 1, why="the number of optimisation steps"),
+    "checkpoint.every_n_steps": Range(True, 0, why="0 saves only at the end"),
+    "model.optimizer.lr": Range(False, 0, open_low=True, why="the learning rate"),
+    "model.bank.p": Range(False, 0, 1, why="the probability of the nearest-neighbour positive"),
+    "model.bank.warmup_epochs": Range(True, 0, why="epochs before the NN positive",
+                                      allow_none=True),
+    "model.bank.warmup_steps": Range(True, 0, why="steps before the NN positive; null: "
+                                     "warmup_epochs", allow_none=True),
+    "model.bank.refresh_every_n_steps": Range(True, 1, why="steps between bank refreshes; "
+                                              "null: at epoch ends", allow_none=True),
+    **{f"model.encoder.{size}": Range(True, 1, why=_SIZE)
+       for size in ("out_dim", "channels", "depth", "reduced_size", "kernel_size",
+                    "hidden_dim", "hidden_size")},
+    "model.encoder.negative_slope": Range(False, 0, why="the LeakyReLU slope"),
+    "model.sampler.min_frac": Range(False, 0, 1, open_low=True, why=_FRAC),
+    "model.sampler.max_frac": Range(False, 0, 1, open_low=True, why=_FRAC),
+}
+_ABSENT = object()
 
 
 def trains(cfg: DictConfig) -> bool:
@@ -56,35 +95,25 @@ def trains(cfg: DictConfig) -> bool:
     return is_learned(cfg)
 
 
+def check_key(cfg: DictConfig, key: str) -> None:
+    """ConfigError when the value at key (if the config has it) is outside RANGES[key]."""
+    limits = RANGES[key]
+    value = OmegaConf.select(cfg, key, default=_ABSENT)
+    problem = None if value is _ABSENT else limits.problem(value)
+    if problem:
+        raise ConfigError(f"{key}={value!r}: {problem} ({limits.why})")
+
+
 def check_config(cfg: DictConfig) -> None:
-    """Refuse config values that cannot give a run, before any data is read."""
-    _int(cfg, "seed", 0, "the seed of every random draw")
-    _int(cfg, "threads", 1, "torch intra-op threads; null keeps torch's default",
-         allow_none=True)
-    _int(cfg, "dataset.eval_batch_size", 1, "series per encoding batch")
-    _int(cfg, "eval.svm_jobs", 1, "processes for the SVM grid", allow_none=True)
-    _int(cfg, "eval.svm_max_iter", 1, "libsvm iterations per fit", allow_none=True)
-    if not trains(cfg):
+    """Refuse config values that cannot give a run, before any data is read: every key of
+    RANGES that the config has (the training keys only for trained models)."""
+    trained = trains(cfg)
+    for key, limits in RANGES.items():
+        if trained or not limits.trained_only:
+            check_key(cfg, key)
+    if not trained:
         return
-    _int(cfg, "dataset.batch_size", 2, "the triplet and contrastive losses draw their "
-         "negatives from the other series of a batch")
-    _int(cfg, "trainer.max_steps", 1, "the number of optimisation steps")
-    _int(cfg, "checkpoint.every_n_steps", 0, "0 saves only at the end")
-    _real(cfg, "model.optimizer.lr", 0, None, "the learning rate", open_low=True)
-    _real(cfg, "model.bank.p", 0, 1, "the probability of the nearest-neighbour positive")
-    _int(cfg, "model.bank.warmup_epochs", 0, "epochs before the NN positive", allow_none=True)
-    _int(cfg, "model.bank.warmup_steps", 0, "steps before the NN positive; null: warmup_epochs",
-         allow_none=True)
-    _int(cfg, "model.bank.refresh_every_n_steps", 1, "steps between bank refreshes; null: at "
-         "epoch ends", allow_none=True)
-    encoder = cfg.model.get("encoder") or {}
-    for size in ENCODER_SIZES:
-        if size in encoder:
-            _int(cfg, f"model.encoder.{size}", 1, "an encoder size")
     sampler = cfg.model.get("sampler") or {}
-    for key in ("min_frac", "max_frac"):
-        _real(cfg, f"model.sampler.{key}", 0, 1, "a fraction of the shortest series",
-              open_low=True)
     if sampler.get("min_frac") is not None and sampler.get("max_frac") is not None \
             and sampler.min_frac > sampler.max_frac:
         raise ConfigError(f"model.sampler.min_frac={sampler.min_frac} exceeds "
@@ -166,5 +195,5 @@ def resume_overrides(given: list[str], cfg: DictConfig, saved: DictConfig) -> di
                           f"{', '.join(RESUME_ALLOWED)} may change on resume; start a new run "
                           "(another hydra.run.dir) for the rest")
     if "trainer.max_steps" in allowed:
-        _int(cfg, "trainer.max_steps", 1, "the number of optimisation steps")
+        check_key(cfg, "trainer.max_steps")
     return allowed

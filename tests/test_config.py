@@ -57,3 +57,50 @@ def test_tsrep_defaults_are_the_papers():
     assert (m.bank.p, m.bank.warmup_epochs, m.bank.mode, m.bank.per_sample) == (0.6, 30, "online", False)
     assert m.optimizer.lr == 1e-3 and list(m.optimizer.betas) == [0.9, 0.999]
     assert compose_cfg().trainer.max_steps == 2000
+
+
+def test_every_range_key_exists_in_some_config_and_the_api_shares_the_ranges():
+    """src/checks.py RANGES is the one table of numeric limits: each key is a real config key
+    (a typo would never be checked), and every numeric TSRep argument sets one of them."""
+    from omegaconf import OmegaConf
+
+    from src.api import PARAMS, TYPES
+    from src.checks import _ABSENT, RANGES
+
+    configs = [compose_cfg([f"model={m}"]) for m in MODELS]
+    for key in RANGES:
+        assert any(OmegaConf.select(c, key, default=_ABSENT) is not _ABSENT
+                   for c in configs), key
+    assert all(PARAMS[name] in RANGES for name in PARAMS if name not in TYPES)
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("model.encoder.negative_slope", -0.1, "must lie in [0, inf] (the LeakyReLU slope)"),
+    ("model.sampler.min_frac", 0.0, "must lie in (0, 1]"),
+    ("model.bank.p", 1.5, "must lie in [0, 1]"),
+    ("model.optimizer.lr", 0.0, "must lie in (0, inf]"),
+    ("model.encoder.depth", 2.0, "must be an integer"),
+    ("seed", True, "must be an integer"),
+    ("threads", None, None),
+    ("model.bank.warmup_steps", None, None),
+])
+def test_check_config_refuses_out_of_range_values(key, value, message):
+    import re
+
+    from omegaconf import OmegaConf
+
+    from src.api import PARAMS, TSRep
+    from src.checks import ConfigError, check_config
+
+    cfg = compose_cfg(["model=tsrep"])
+    OmegaConf.update(cfg, key, value, merge=False)
+    if message is None:
+        check_config(cfg)
+        return
+    with pytest.raises(ConfigError) as info:
+        check_config(cfg)
+    assert str(info.value).startswith(f"{key}={value!r}: {message}")
+    api_name = {v: k for k, v in PARAMS.items()}
+    if key in api_name:  # the API refuses the same value with the same words
+        with pytest.raises(ValueError, match=re.escape(message)):
+            TSRep(**{api_name[key]: value}).config()
