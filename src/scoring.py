@@ -76,8 +76,10 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
         try:
             kind = model_kind(cfg)
             if kind == PREDICTOR:
+                figures = svm_settings(cfg)["plots"]
                 metrics = evaluate_predictor(representer, train, test, eval_cfg,
-                                             out_dir=run_dir, writer=writer, step=step)
+                                             out_dir=run_dir if figures else None,
+                                             writer=writer if figures else None, step=step)
             else:
                 batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
                 metrics = evaluate_representations(

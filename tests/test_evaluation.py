@@ -312,3 +312,9 @@ def test_dtw_knn_run_is_classification_only(tmp_path):
     assert set(metrics) == {"model", "steps", "classify/acc", "classify/cv10_acc", "eval_time_s"}
     assert metrics["classify/acc"] >= 0.8
     assert (run / "confusion_matrix.png").exists() and not (run / "tsne.png").exists()
+    # eval.plots=false: the same scores, and no figure at all
+    (run / "confusion_matrix.png").unlink()
+    quiet = evaluate_run(run, cfg=OmegaConf.merge(
+        OmegaConf.load(run / ".hydra" / "config.yaml"),
+        {"dataset": {"eval": {"cv10": True}}, "eval": {"plots": False}}))
+    assert untimed(quiet) == untimed(metrics) and not list(run.glob("*.png"))
