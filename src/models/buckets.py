@@ -14,8 +14,10 @@ import torch
 from torch import Tensor, nn
 
 # Cost of one extra encoder call, in padded row-steps: a rough CPU figure that stops
-# bucketing from splitting small batches for no gain.
-CALL_COST = 2048
+# bucketing from splitting small batches for no gain. 1024 was measured against 2048 on the
+# four src.bench shapes (docs/performance.md, 2026-12-17): JapaneseVowels steps 10 % faster,
+# the others within noise.
+CALL_COST = 1024
 
 
 def plan_buckets(lengths: Tensor, max_buckets: int) -> list[Tensor]:
