@@ -1,5 +1,5 @@
 """Tables of a multirun folder or a campaign's records: `python -m src.report <folder>
-[--paper] [--metrics a,b/]`.
+[--paper] [--metrics a,b/] [--where key=value ...]`.
 
 <folder> is an outputs/ (multirun) folder, or results/<campaign> whose runs.jsonl (src.records)
 gives the runs; the same runs give the same tables either way. Writes into the folder: report.md and report.csv (one row per configuration, its seeds
@@ -12,6 +12,8 @@ models or thread counts, or a row holds one seed twice. The columns are
 the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric found;
 --metrics picks others (an entry ending in "/" takes every metric with that prefix).
 --paper adds the paper's published numbers (src/paper_numbers.py) for the paper's datasets.
+--where key=value (repeatable) keeps the runs whose overrides hold it, e.g. the default bank
+mode's rows of a campaign that holds three.
 """
 
 from __future__ import annotations
@@ -479,9 +481,17 @@ def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool,
     return written
 
 
-def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None
-           ) -> list[Row]:
-    """Write report.md, report.csv and the plots into `folder`; return the rows."""
+def matches(run: Run, where: list[str]) -> bool:
+    """Whether the run's overrides hold every `key=value` of where (a leading + or ~ on
+    either side is ignored; `key=value` is compared as written, e.g. model.bank.mode=online)."""
+    given = {o.lstrip("+~") for o in run.overrides}
+    return all(w.lstrip("+~") in given for w in where)
+
+
+def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None,
+           where: list[str] | None = None) -> list[Row]:
+    """Write report.md, report.csv and the plots into `folder`; return the rows.
+    where: keep only the runs whose overrides hold each of these `key=value` (`matches`)."""
     folder = Path(folder)
     source, problems = None, []
     if (folder / records.RUNS_FILE).is_file():
@@ -494,6 +504,16 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
         runs = collect(folder)
     if not runs:
         raise SystemExit(f"error: no run folders (metrics.json or .hydra/) under {folder}")
+    if where:
+        bad = [w for w in where if "=" not in w]
+        if bad:
+            raise SystemExit(f"error: --where takes key=value; got {bad}")
+        kept = [r for r in runs if matches(r, where)]
+        if not kept:
+            raise SystemExit(f"error: none of the {len(runs)} runs under {folder} has the "
+                             f"overrides {where}")
+        runs = kept
+        source = f"{source or 'the run folders'}, only those with {' '.join(where)}"
     rows = group(runs, folder)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)
@@ -517,6 +537,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--metrics", default=None,
                         help="comma-separated metric keys or prefixes ending in '/', "
                              "e.g. cluster/,anomaly/auroc")
+    parser.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
+                        help="only the runs with this override (repeatable), e.g. "
+                             "--where model.bank.mode=online")
     args = parser.parse_args(argv)
     if not args.folder.is_dir():
         raise SystemExit(f"error: {args.folder} is not a folder")
@@ -524,7 +547,7 @@ def main(argv: list[str] | None = None) -> None:
     if search_report.is_search_folder(args.folder):
         return search_report.main(args.folder)
     wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
-    rows = report(args.folder, paper=args.paper, metrics=wanted)
+    rows = report(args.folder, paper=args.paper, metrics=wanted, where=args.where)
     print(f"{len(rows)} configurations: {args.folder / 'report.md'}, "
           f"{args.folder / 'report.csv'}")
 

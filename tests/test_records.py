@@ -246,3 +246,27 @@ def test_one_source_hash_from_two_commits_is_one_code_version(campaign, tmp_path
     (warning,) = mixing(group(from_records(path.parent)[0], path.parent))
     assert "commit fffffff (no source hash): 1 run" in warning
     assert f"aaaaaaaaaa (commit {rec['code']['commit']}" in warning
+
+
+def test_the_report_keeps_only_the_runs_where_asked(campaign, tmp_path):
+    """--where model.bank.mode=online: the rows of the other modes go, the cells of the kept
+    rows are those of their own runs, and the header says what was kept."""
+    rec = records.record_of(next((campaign / "sweep").rglob("seed0")), "modes", "s/seed0")
+    lines = []
+    for i, (mode, nmi) in enumerate([("online", 0.5), ("epoch", 0.9), ("online", 0.7)]):
+        r = json.loads(json.dumps(rec))
+        r.update(seed=i, run=f"s/{mode}/seed{i}",
+                 overrides=[o for o in r["overrides"] if not o.startswith("seed=")]
+                 + [f"model.bank.mode={mode}", f"seed={i}"])
+        r["metrics"].update({"seed": i, "cluster/nmi": nmi})
+        lines.append(json.dumps(r))
+    folder = tmp_path / "modes"
+    folder.mkdir()
+    (folder / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    assert len(report(folder, metrics=["cluster/nmi"])) == 2
+    rows = report(folder, metrics=["cluster/nmi"], where=["model.bank.mode=online"])
+    assert len(rows) == 1 and [r.metrics["cluster/nmi"] for r in rows[0].runs] == [0.5, 0.7]
+    assert "only those with model.bank.mode=online" in (folder / "report.md").read_text()
+    assert "0.600 ± 0.141 (n=2)" in (folder / "report.md").read_text()
+    with pytest.raises(SystemExit, match="none of the 3 runs"):
+        report(folder, where=["model.bank.mode=bogus"])
