@@ -9,6 +9,7 @@ Both raise ConfigError (a DataError, so every entry point reports it as one line
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +46,8 @@ class Range:
         if isinstance(value, bool) or not real or (
                 self.integer and not isinstance(value, (int, np.integer))):
             return "must be an integer" if self.integer else "must be a number"
+        if not math.isfinite(value):
+            return "must be finite"
         if self.integer and self.high is None:
             return f"must be at least {self.low}" if value < self.low else None
         if (value <= self.low if self.open_low else value < self.low) or (

@@ -81,6 +81,8 @@ def test_every_range_key_exists_in_some_config_and_the_api_shares_the_ranges():
     ("model.optimizer.lr", 0.0, "must lie in (0, inf]"),
     ("model.encoder.depth", 2.0, "must be an integer"),
     ("seed", True, "must be an integer"),
+    ("model.optimizer.lr", float("nan"), "must be finite"),
+    ("model.bank.p", float("inf"), "must be finite"),
     ("threads", None, None),
     ("model.bank.warmup_steps", None, None),
 ])
