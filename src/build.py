@@ -113,9 +113,9 @@ def fit(cfg: DictConfig, system: L.LightningModule, dm: SeriesDataModule,
         callbacks: list[L.Callback], logger: Any, root_dir: str | Path,
         ckpt_path: str | Path | None = None, **trainer_args: Any) -> L.Trainer:
     """Fit `system` on `dm` with the Trainer of conf/trainer/ (plus trainer_args); resume
-    from ckpt_path when given, loaded with weights_only=True. `trainer.precision=auto` is
-    resolved by src.hardware.resolve_precision (bf16-mixed on native-bf16 hardware, else
-    32-true). Returns the trainer."""
+    from ckpt_path when given, loaded with weights_only=True. `trainer.precision=auto` /
+    `auto-bf16` are resolved by src.hardware.resolve_precision (auto: 32-true; auto-bf16:
+    bf16-mixed on native-bf16 hardware, else 32-true). Returns the trainer."""
     quiet_lightning()
     trainer_args.setdefault("precision", resolve_precision(
         cfg.trainer.get("precision", FP32), cfg.trainer.get("accelerator")))

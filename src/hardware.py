@@ -20,6 +20,7 @@ import torch
 ISA_FLAGS = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
 
 AUTO = "auto"
+AUTO_BF16 = "auto-bf16"
 FP32 = "32-true"
 BF16 = "bf16-mixed"
 
@@ -94,9 +95,16 @@ def native_bf16(gpu: bool) -> bool:
 
 
 def resolve_precision(precision: str | int, accelerator: str | None) -> str:
-    """`trainer.precision` as Lightning takes it: "auto" becomes "bf16-mixed" where the
-    training device has native bf16 (native_bf16), else "32-true"; any other value is
-    returned as given (as a string)."""
-    if str(precision) != AUTO:
-        return str(precision)
-    return BF16 if native_bf16(uses_gpu(accelerator)) else FP32
+    """`trainer.precision` as Lightning takes it: "auto" (the default) is "32-true";
+    "auto-bf16" becomes "bf16-mixed" where the training device has native bf16 (native_bf16),
+    else "32-true"; any other value is returned as given (as a string).
+
+    Why "auto" is not bf16 on native-bf16 hardware: with bf16 autocast, JapaneseVowels' NMI
+    over 5 seeds was 0.937 ± 0.015 against 0.952 ± 0.013 in float32, 1.1 float32 standard
+    deviations lower (results/precision; BasicMotions and every SVM accuracy were within
+    one), so bf16 is the user's choice, not a silent default (docs/performance.md "Flags")."""
+    if str(precision) == AUTO:
+        return FP32
+    if str(precision) == AUTO_BF16:
+        return BF16 if native_bf16(uses_gpu(accelerator)) else FP32
+    return str(precision)

@@ -1,4 +1,4 @@
-"""The machine description and trainer.precision=auto, with the hardware mocked."""
+"""The machine description and trainer.precision=auto / auto-bf16, with the hardware mocked."""
 
 from __future__ import annotations
 
@@ -30,10 +30,12 @@ def cpu(monkeypatch):
     (("avx2",), True, True, "cpu", "32-true"),                       # GPU present, CPU asked
     (("amx_bf16",), True, False, "auto", "32-true"),                 # trains on the GPU
 ])
-def test_auto_precision_follows_the_training_device(cpu, flags, cuda, cuda_bf16, accelerator,
-                                                    expected):
+def test_auto_bf16_precision_follows_the_training_device(cpu, flags, cuda, cuda_bf16,
+                                                         accelerator, expected):
     cpu(flags, cuda, cuda_bf16)
-    assert hardware.resolve_precision("auto", accelerator) == expected
+    assert hardware.resolve_precision("auto-bf16", accelerator) == expected
+    # the default, auto, is float32 on every device (the JapaneseVowels measurement)
+    assert hardware.resolve_precision("auto", accelerator) == "32-true"
 
 
 @pytest.mark.parametrize("given", ["32-true", "bf16-mixed", "64-true", 32])
@@ -43,7 +45,8 @@ def test_explicit_precision_is_kept(cpu, given):
 
 
 def test_fit_passes_the_resolved_precision_to_the_trainer(cpu, monkeypatch):
-    """trainer.precision=auto reaches Lightning as bf16-mixed on a mocked AMX CPU."""
+    """trainer.precision=auto-bf16 reaches Lightning as bf16-mixed on a mocked AMX CPU, and
+    the default (auto) as 32-true there."""
     import src.build as build
 
     seen = {}
@@ -58,10 +61,13 @@ def test_fit_passes_the_resolved_precision_to_the_trainer(cpu, monkeypatch):
     monkeypatch.setattr(build, "instantiate", fake_instantiate)
     cfg = compose_cfg([])
     assert cfg.trainer.precision == "auto"
-    for flags, expected in ((("amx_bf16",), "bf16-mixed"), (("avx2",), "32-true")):
+    bf16 = compose_cfg(["trainer.precision=auto-bf16"])
+    for config, flags, expected in ((bf16, ("amx_bf16",), "bf16-mixed"),
+                                    (bf16, ("avx2",), "32-true"),
+                                    (cfg, ("amx_bf16",), "32-true")):
         cpu(flags)
         with pytest.raises(Stop):
-            fit(cfg, None, None, [], None, "/tmp")
+            fit(config, None, None, [], None, "/tmp")
         assert seen["precision"] == expected
 
 
