@@ -149,3 +149,20 @@ def test_channels_last_layout_equals_conv1d_layout_values_and_gradients(small_en
             grads.append([p.grad.clone() for p in small_encoder.parameters() if p.grad is not None])
         for a, b in zip(*grads, strict=True):
             torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_the_ab_benchmark_times_both_variants_and_dropping_dead_taps_changes_no_loss(
+        monkeypatch):
+    """python -m src.bench_ab dead_taps=drop,keep: 5 steps of the real BasicMotions views,
+    bit-identical losses (dropping a tap that reads only padding is exact), both timed, and
+    the switch restored to the first variant."""
+    import src.models.encoder as E
+    from src.bench_ab import ab
+
+    monkeypatch.setattr(E, "DROP_DEAD_TAPS", True)  # restored after the test
+    out = ab("basicmotions", "dead_taps", ["keep", "drop"], steps=5, wall=False)
+    assert out["max_rel_loss_diff"] == 0.0
+    assert out["keep_ms"] > 0 and out["drop_ms"] > 0
+    assert E.DROP_DEAD_TAPS is False
+    with pytest.raises(SystemExit, match="unknown setting 'nope'"):
+        ab("basicmotions", "nope", ["a", "b"], steps=4, wall=False)
