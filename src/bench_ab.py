@@ -9,7 +9,8 @@ process' thread per step (`time.thread_time`, robust to other jobs on the other 
 `--wall` for wall time, which `threads` needs) over all batches but the first 3, and the
 largest relative loss difference to the first variant.
 
-Settings: `dead_taps=drop,keep` (src.models.encoder.DROP_DEAD_TAPS), `call_cost=<n>,...`
+Settings: `dead_taps=drop,keep` (src.models.encoder.live_taps, or every tap but in the 1x1
+collapse), `call_cost=<n>,...`
 (src.models.buckets.CALL_COST), `threads=<n>,...` (torch threads; use --wall).
 """
 
@@ -27,13 +28,22 @@ import torch
 from src.bench import SHAPES, make_shape, make_views, ours_step, paper_encoder
 from src.models import buckets, encoder
 
+LIVE_TAPS = encoder.live_taps
+
+
+def _keep(kernel_size: int, dilation: int, length: int) -> int:
+    """live_taps of the encoder before 2026-12-17: every tap unless only one is live (the
+    1x1 collapse). The same values; dead_taps=keep times it."""
+    live = LIVE_TAPS(kernel_size, dilation, length)
+    return live if live == 1 else kernel_size
+
 
 def _setter(setting: str, value: str) -> Callable[[], None]:
     """A function that puts `setting` to `value` for the steps that follow."""
     if setting == "dead_taps":
         if value not in ("drop", "keep"):
             raise SystemExit(f"dead_taps takes drop or keep; got {value!r}")
-        return lambda: setattr(encoder, "DROP_DEAD_TAPS", value == "drop")
+        return lambda: setattr(encoder, "live_taps", LIVE_TAPS if value == "drop" else _keep)
     if setting == "call_cost":
         return lambda: setattr(buckets, "CALL_COST", int(value))
     if setting == "threads":

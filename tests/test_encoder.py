@@ -159,10 +159,10 @@ def test_the_ab_benchmark_times_both_variants_and_dropping_dead_taps_changes_no_
     import src.models.encoder as E
     from src.bench_ab import ab
 
-    monkeypatch.setattr(E, "DROP_DEAD_TAPS", True)  # restored after the test
+    monkeypatch.setattr(E, "live_taps", E.live_taps)  # restored after the test
     out = ab("basicmotions", "dead_taps", ["keep", "drop"], steps=5, wall=False)
     assert out["max_rel_loss_diff"] == 0.0
     assert out["keep_ms"] > 0 and out["drop_ms"] > 0
-    assert E.DROP_DEAD_TAPS is False
+    assert E.live_taps(3, 64, 100) == 3  # "keep" is restored at the end: the first variant
     with pytest.raises(SystemExit, match="unknown setting 'nope'"):
         ab("basicmotions", "nope", ["a", "b"], steps=4, wall=False)

@@ -33,17 +33,11 @@ def conv_any(x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1,
     return F.conv1d(x, weight, bias, padding=padding, dilation=dilation)
 
 
-# False keeps every tap but the 1x1 collapse (the encoder before 2026-12-17): the same
-# values, only for timing the difference (python -m src.bench_ab dead_taps=drop,keep).
-DROP_DEAD_TAPS = True
-
-
 def live_taps(kernel_size: int, dilation: int, length: int) -> int:
     """How many of a causal convolution's taps can read a valid step of a (padded) length:
     tap j of k reads x[t - (k - 1 - j) * dilation], which is left padding for every t < length
     once (k - 1 - j) * dilation >= length. The newest taps are the live ones."""
-    live = min(kernel_size, (length - 1) // dilation + 1)
-    return live if DROP_DEAD_TAPS or live == 1 else kernel_size
+    return min(kernel_size, (length - 1) // dilation + 1)
 
 
 class CausalConv1d(nn.Module):
