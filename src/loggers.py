@@ -25,6 +25,7 @@ The hook in src.train: `loggers = build_loggers(cfg, run_dir)` before fit, and
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Mapping
@@ -35,11 +36,13 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from src.checks import ConfigError
+from src.io import write_json_atomic
 from src.run_dir import RunDir
 
 # The plots src.evaluation.tasks writes into the run folder.
 PLOTS = ("tsne.png", "anomaly_roc.png", "confusion_matrix.png")
 RUN_DIR_KEY = "${paths.output_dir}"  # a logger path below the run folder
+TRACKER_RUNS = "tracker_runs.json"  # {logger name: MLflow / W&B run id}, in the run folder
 
 
 class LoggerConfigError(ConfigError):
@@ -109,15 +112,33 @@ def _require(name: str, target: str) -> None:
             f"pip install -e '.[tracking]' (or pip install {module})") from None
 
 
-def build_loggers(cfg: DictConfig, run_dir: str | Path) -> list[Any]:
+def _tracker_id(lg: Any) -> str | None:
+    """The id of the tracker run a logger writes to (MLflow run id, W&B run id), else None."""
+    kind = type(lg).__name__
+    if kind == "MLFlowLogger":
+        return str(lg.run_id)
+    if kind == "WandbLogger":
+        return str(lg.experiment.id)
+    return None
+
+
+def build_loggers(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> list[Any]:
     """The run's Lightning loggers, instantiated, with the resolved config logged as their
     hyperparameters; [] when `logger` is null or empty.
 
     String fields holding `${paths.output_dir}` (save_dir of tensorboard, csv and wandb) point
-    into run_dir. Raises LoggerConfigError for a config without `_target_` or a tracker that
-    is not installed."""
+    into run_dir. The MLflow and W&B run ids are kept in run_dir/tracker_runs.json; with
+    `resume` (resume=true) those loggers continue their runs instead of starting new ones
+    (a resumed MLflow run keeps the parameters it started with: MLflow refuses to change
+    one, such as trainer.max_steps). Raises LoggerConfigError for a config without
+    `_target_` or a tracker that is not installed."""
     run_dir = Path(run_dir)
-    loggers = []
+    ids_path = run_dir / TRACKER_RUNS
+    old_ids = {}
+    if resume and ids_path.is_file():
+        old_ids = json.loads(ids_path.read_text())
+    loggers, resumed = [], []
+    names = []
     for name, node in logger_configs(cfg).items():
         raw = OmegaConf.to_container(node, resolve=False)
         _require(name, str(raw["_target_"]))
@@ -127,12 +148,26 @@ def build_loggers(cfg: DictConfig, run_dir: str | Path) -> list[Any]:
         OmegaConf.update(parent, "paths.output_dir", str(run_dir), force_add=True)
         parent.logger = {name: fixed}
         args = OmegaConf.to_container(parent.logger[name], resolve=True)
-        if str(args["_target_"]).endswith("MLFlowLogger"):
+        target = str(args["_target_"])
+        if target.endswith("MLFlowLogger"):
             _mlflow_store(args)
+            if name in old_ids:
+                args["run_id"] = old_ids[name]
+        if target.endswith("WandbLogger") and name in old_ids:
+            args.update(id=old_ids[name], resume="allow")
         loggers.append(instantiate(args))
+        names.append(name)
+        resumed.append(name in old_ids)
     params = run_params(cfg, run_dir)
-    for lg in loggers:
-        lg.log_hyperparams(params)
+    ids = {}
+    for name, lg, again in zip(names, loggers, resumed, strict=True):
+        if not (again and type(lg).__name__ == "MLFlowLogger"):
+            lg.log_hyperparams(params)
+        run_id = _tracker_id(lg)
+        if run_id is not None:
+            ids[name] = run_id
+    if ids:
+        write_json_atomic(ids_path, ids)
     return loggers
 
 

@@ -165,7 +165,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     callbacks = {"checkpoint": PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)}
     callbacks.update(build_callbacks(cfg))
     callbacks["timer"] = Timer(verbose=False)
-    loggers = build_loggers(cfg, run_dir)  # logger=... (src.loggers), config as hparams
+    # logger=... (src.loggers), config as hparams; resume=true continues the tracker runs
+    loggers = build_loggers(cfg, run_dir, resume=bool(cfg.resume))
     trainer = fit(cfg, system, dm, list(callbacks.values()), loggers or False, run_dir,
                   ckpt_path=ckpt if cfg.resume else None)
     save_atomic(trainer, ckpt)

@@ -132,3 +132,32 @@ def test_final_scalars_keep_only_finite_numbers():
     got = loggers.final_scalars({"a": 1, "b": 0.5, "c": float("nan"), "d": True, "e": "x",
                                  "f": None, "g": {"h": 1}})
     assert got == {"a": 1.0, "b": 0.5}
+
+
+def test_resume_continues_the_mlflow_run_instead_of_starting_another(tmp_path, one_thread):
+    """A run of 4 steps, then resume=true to 6 (the max_steps change saved in the run config,
+    as the CLI does): one MLflow run holds all 6 losses; its parameters stay those it started
+    with (MLflow refuses to change one); tracker_runs.json names it."""
+    pytest.importorskip("mlflow", reason="mlflow is an optional extra: pip install -e '.[tracking]'")
+    from mlflow.tracking import MlflowClient
+
+    uri = f"file:{tmp_path / 'mlruns'}"
+    cfg = compose_cfg([*TINY, "logger=[mlflow]", f"logger.mlflow.tracking_uri={uri}",
+                       "callbacks.clusterability.every_n_epochs=0", "eval.after_train=false"])
+    run_dir = tmp_path / "run"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        train(cfg, run_dir)
+        first = json.loads((run_dir / loggers.TRACKER_RUNS).read_text())["mlflow"]
+        saved = OmegaConf.load(run_dir / "run_config.yaml")
+        saved.trainer.max_steps = 6
+        OmegaConf.save(saved, run_dir / "run_config.yaml")
+        OmegaConf.update(cfg, "resume", True)
+        metrics = train(cfg, run_dir)
+    assert metrics["steps"] == 6
+    client = MlflowClient(uri)
+    (run,) = client.search_runs([client.get_experiment_by_name("basicmotions").experiment_id])
+    assert run.info.run_id == first
+    assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"mlflow": first}
+    assert len(client.get_metric_history(first, "train/loss")) == 6
+    assert run.data.params["trainer/max_steps"] == "4"
