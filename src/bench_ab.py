@@ -9,9 +9,9 @@ process' thread per step (`time.thread_time`, robust to other jobs on the other 
 `--wall` for wall time, which `threads` needs) over all batches but the first 3, and the
 largest relative loss difference to the first variant.
 
-Settings: `dead_taps=drop,keep` (src.models.encoder.live_taps, or every tap but in the 1x1
-collapse), `call_cost=<n>,...`
-(src.models.buckets.CALL_COST), `threads=<n>,...` (torch threads; use --wall).
+Settings: `dead_taps=drop,keep` (src.models.encoder.live_taps, or every tap except where the
+1x1 collapse applies), `call_cost=<n>,...` (src.models.buckets.CALL_COST), `threads=<n>,...`
+(torch threads; use --wall).
 """
 
 from __future__ import annotations

@@ -137,8 +137,7 @@ def build_loggers(cfg: DictConfig, run_dir: str | Path, resume: bool = False) ->
     old_ids = {}
     if resume and ids_path.is_file():
         old_ids = json.loads(ids_path.read_text())
-    loggers, resumed = [], []
-    names = []
+    built: list[tuple[str, Any]] = []  # (name, logger)
     for name, node in logger_configs(cfg).items():
         raw = OmegaConf.to_container(node, resolve=False)
         _require(name, str(raw["_target_"]))
@@ -155,20 +154,18 @@ def build_loggers(cfg: DictConfig, run_dir: str | Path, resume: bool = False) ->
                 args["run_id"] = old_ids[name]
         if target.endswith("WandbLogger") and name in old_ids:
             args.update(id=old_ids[name], resume="allow")
-        loggers.append(instantiate(args))
-        names.append(name)
-        resumed.append(name in old_ids)
+        built.append((name, instantiate(args)))
     params = run_params(cfg, run_dir)
     ids = {}
-    for name, lg, again in zip(names, loggers, resumed, strict=True):
-        if not (again and type(lg).__name__ == "MLFlowLogger"):
+    for name, lg in built:
+        if not (name in old_ids and type(lg).__name__ == "MLFlowLogger"):
             lg.log_hyperparams(params)
         run_id = _tracker_id(lg)
         if run_id is not None:
             ids[name] = run_id
     if ids:
         write_json_atomic(ids_path, ids)
-    return loggers
+    return [lg for _, lg in built]
 
 
 def run_params(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
