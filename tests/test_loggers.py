@@ -161,3 +161,27 @@ def test_resume_continues_the_mlflow_run_instead_of_starting_another(tmp_path, o
     assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"mlflow": first}
     assert len(client.get_metric_history(first, "train/loss")) == 6
     assert run.data.params["trainer/max_steps"] == "4"
+
+
+@pytest.mark.skipif(not HAS_WANDB, reason="wandb is an optional extra: pip install -e '.[tracking]'")
+def test_resume_continues_the_wandb_run_under_its_id(tmp_path, one_thread):
+    """W&B offline: the resumed part of a run (4 steps, then resume=true to 6) is written
+    under the first part's run id (wandb.init(id=..., resume="allow")), so a `wandb sync` of
+    the run folder uploads one run, not two; tracker_runs.json names that id."""
+    cfg = compose_cfg([*TINY, "logger=[wandb]", "callbacks.clusterability.every_n_epochs=0",
+                       "eval.after_train=false"])
+    run_dir = tmp_path / "run"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        train(cfg, run_dir)
+        first = json.loads((run_dir / loggers.TRACKER_RUNS).read_text())["wandb"]
+        saved = OmegaConf.load(run_dir / "run_config.yaml")
+        saved.trainer.max_steps = 6
+        OmegaConf.save(saved, run_dir / "run_config.yaml")
+        OmegaConf.update(cfg, "resume", True)
+        assert train(cfg, run_dir)["steps"] == 6
+    parts = sorted((run_dir / "wandb").glob("offline-run-*"))
+    assert len(parts) == 2 and all(p.name.endswith(f"-{first}") for p in parts)
+    assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"wandb": first}
+    resumed = next(parts[1].glob("run-*.wandb")).read_bytes()
+    assert b"train/loss" in resumed  # the resumed steps are logged into that run
