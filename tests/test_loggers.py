@@ -134,26 +134,33 @@ def test_final_scalars_keep_only_finite_numbers():
     assert got == {"a": 1.0, "b": 0.5}
 
 
-def test_resume_continues_the_mlflow_run_instead_of_starting_another(tmp_path, one_thread):
-    """A run of 4 steps, then resume=true to 6 (the max_steps change saved in the run config,
-    as the CLI does): one MLflow run holds all 6 losses; its parameters stay those it started
-    with (MLflow refuses to change one); tracker_runs.json names it."""
-    pytest.importorskip("mlflow", reason="mlflow is an optional extra: pip install -e '.[tracking]'")
-    from mlflow.tracking import MlflowClient
-
-    uri = f"file:{tmp_path / 'mlruns'}"
-    cfg = compose_cfg([*TINY, "logger=[mlflow]", f"logger.mlflow.tracking_uri={uri}",
-                       "callbacks.clusterability.every_n_epochs=0", "eval.after_train=false"])
-    run_dir = tmp_path / "run"
+def _train_then_resume(overrides: list[str], run_dir: Path, name: str) -> tuple[str, dict]:
+    """(tracker run id after the first part, metrics.json after the resume): a run of 4
+    steps, then resume=true to 6 (the max_steps change saved in the run config, as the CLI
+    does), with the loggers of `overrides`; `name` is the logger whose id is returned."""
+    cfg = compose_cfg([*TINY, *overrides, "callbacks.clusterability.every_n_epochs=0",
+                       "eval.after_train=false"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         train(cfg, run_dir)
-        first = json.loads((run_dir / loggers.TRACKER_RUNS).read_text())["mlflow"]
+        first = json.loads((run_dir / loggers.TRACKER_RUNS).read_text())[name]
         saved = OmegaConf.load(run_dir / "run_config.yaml")
         saved.trainer.max_steps = 6
         OmegaConf.save(saved, run_dir / "run_config.yaml")
         OmegaConf.update(cfg, "resume", True)
-        metrics = train(cfg, run_dir)
+        return first, train(cfg, run_dir)
+
+
+def test_resume_continues_the_mlflow_run_instead_of_starting_another(tmp_path, one_thread):
+    """4 steps, then resume=true to 6: one MLflow run holds all 6 losses; its parameters stay
+    those it started with (MLflow refuses to change one); tracker_runs.json names it."""
+    pytest.importorskip("mlflow", reason="mlflow is an optional extra: pip install -e '.[tracking]'")
+    from mlflow.tracking import MlflowClient
+
+    uri = f"file:{tmp_path / 'mlruns'}"
+    run_dir = tmp_path / "run"
+    first, metrics = _train_then_resume(["logger=[mlflow]", f"logger.mlflow.tracking_uri={uri}"],
+                                        run_dir, "mlflow")
     assert metrics["steps"] == 6
     client = MlflowClient(uri)
     (run,) = client.search_runs([client.get_experiment_by_name("basicmotions").experiment_id])
@@ -168,18 +175,9 @@ def test_resume_continues_the_wandb_run_under_its_id(tmp_path, one_thread):
     """W&B offline: the resumed part of a run (4 steps, then resume=true to 6) is written
     under the first part's run id (wandb.init(id=..., resume="allow")), so a `wandb sync` of
     the run folder uploads one run, not two; tracker_runs.json names that id."""
-    cfg = compose_cfg([*TINY, "logger=[wandb]", "callbacks.clusterability.every_n_epochs=0",
-                       "eval.after_train=false"])
     run_dir = tmp_path / "run"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        train(cfg, run_dir)
-        first = json.loads((run_dir / loggers.TRACKER_RUNS).read_text())["wandb"]
-        saved = OmegaConf.load(run_dir / "run_config.yaml")
-        saved.trainer.max_steps = 6
-        OmegaConf.save(saved, run_dir / "run_config.yaml")
-        OmegaConf.update(cfg, "resume", True)
-        assert train(cfg, run_dir)["steps"] == 6
+    first, metrics = _train_then_resume(["logger=[wandb]"], run_dir, "wandb")
+    assert metrics["steps"] == 6
     parts = sorted((run_dir / "wandb").glob("offline-run-*"))
     assert len(parts) == 2 and all(p.name.endswith(f"-{first}") for p in parts)
     assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"wandb": first}
