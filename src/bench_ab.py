@@ -10,7 +10,8 @@ process' thread per step (`time.thread_time`, robust to other jobs on the other 
 largest relative loss difference to the first variant.
 
 Settings: `dead_taps=drop,keep` (src.models.encoder.live_taps, or every tap except where the
-1x1 collapse applies), `call_cost=<n>,...` (src.models.buckets.CALL_COST), `threads=<n>,...`
+1x1 collapse applies), `leaky=inplace,copy` (the blocks' LeakyReLU in place, or out of place
+as before 2026-12-17), `call_cost=<n>,...` (src.models.buckets.CALL_COST), `threads=<n>,...`
 (torch threads; use --wall).
 """
 
@@ -24,11 +25,22 @@ import time
 from collections.abc import Callable
 
 import torch
+import torch.nn.functional as F
+from torch import Tensor
 
 from src.bench import SHAPES, make_shape, make_views, ours_step, paper_encoder
 from src.models import buckets, encoder
 
 LIVE_TAPS = encoder.live_taps
+BLOCK_FORWARD = encoder.CausalBlock.forward
+
+
+def _leaky_copy(self: encoder.CausalBlock, x: Tensor) -> Tensor:
+    """CausalBlock.forward before 2026-12-17: LeakyReLU out of place. The same values;
+    leaky=copy times it."""
+    h = F.leaky_relu(self.conv1(x), self.negative_slope)
+    h = F.leaky_relu(self.conv2(h), self.negative_slope)
+    return h + self.residual(x)
 
 
 def _keep(kernel_size: int, dilation: int, length: int) -> int:
@@ -44,11 +56,16 @@ def _setter(setting: str, value: str) -> Callable[[], None]:
         if value not in ("drop", "keep"):
             raise SystemExit(f"dead_taps takes drop or keep; got {value!r}")
         return lambda: setattr(encoder, "live_taps", LIVE_TAPS if value == "drop" else _keep)
+    if setting == "leaky":
+        if value not in ("inplace", "copy"):
+            raise SystemExit(f"leaky takes inplace or copy; got {value!r}")
+        return lambda: setattr(encoder.CausalBlock, "forward",
+                               BLOCK_FORWARD if value == "inplace" else _leaky_copy)
     if setting == "call_cost":
         return lambda: setattr(buckets, "CALL_COST", int(value))
     if setting == "threads":
         return lambda: torch.set_num_threads(int(value))
-    raise SystemExit(f"unknown setting {setting!r}; choose dead_taps, call_cost or "
+    raise SystemExit(f"unknown setting {setting!r}; choose dead_taps, leaky, call_cost or "
                      "threads")
 
 

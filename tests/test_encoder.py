@@ -166,3 +166,16 @@ def test_the_ab_benchmark_times_both_variants_and_dropping_dead_taps_changes_no_
     assert E.live_taps(3, 64, 100) == 3  # "keep" is restored at the end: the first variant
     with pytest.raises(SystemExit, match="unknown setting 'nope'"):
         ab("basicmotions", "nope", ["a", "b"], steps=4, wall=False)
+
+
+def test_in_place_leaky_relu_changes_no_loss_bit(monkeypatch):
+    """python -m src.bench_ab leaky=copy,inplace: after 5 Adam steps on the same views the
+    losses are bit-identical, so the in-place LeakyReLU gives the same gradients too."""
+    import src.models.encoder as E
+    from src.bench_ab import ab
+
+    inplace = E.CausalBlock.forward
+    monkeypatch.setattr(E.CausalBlock, "forward", inplace)  # restored after the test
+    out = ab("japanesevowels", "leaky", ["copy", "inplace"], steps=5, wall=False)
+    assert out["max_rel_loss_diff"] == 0.0 and out["copy_ms"] > 0 and out["inplace_ms"] > 0
+    assert E.CausalBlock.forward is not inplace  # "copy" (the first variant) is restored

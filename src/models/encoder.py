@@ -82,8 +82,11 @@ class CausalBlock(nn.Module):
                          if in_channels != out_channels else nn.Identity())
 
     def forward(self, x: Tensor) -> Tensor:
-        h = F.leaky_relu(self.conv1(x), self.negative_slope)
-        h = F.leaky_relu(self.conv2(h), self.negative_slope)
+        # In place: a convolution's output is not saved for its backward (its input is), and
+        # LeakyReLU's backward reads only its result. The same values, one activation-sized
+        # allocation and pass fewer per convolution (docs/performance.md, `leaky=`).
+        h = F.leaky_relu(self.conv1(x), self.negative_slope, inplace=True)
+        h = F.leaky_relu(self.conv2(h), self.negative_slope, inplace=True)
         return h + self.residual(x)
 
 
