@@ -11,8 +11,10 @@ largest relative loss difference to the first variant.
 
 Settings: `dead_taps=drop,keep` (src.models.encoder.live_taps, or every tap except where the
 1x1 collapse applies), `leaky=inplace,copy` (the blocks' LeakyReLU in place, or out of place
-as before 2026-12-17), `call_cost=<n>,...` (src.models.buckets.CALL_COST), `threads=<n>,...`
-(torch threads; use --wall).
+as before 2026-12-17), `adam=foreach,fused` (the multi-tensor Adam of every model's config, or
+torch's fused CPU kernel), `wnorm_cache=off,on` (the weight-norm weights computed once per step
+under `parametrize.cached()`, not once per length bucket), `call_cost=<n>,...`
+(src.models.buckets.CALL_COST), `threads=<n>,...` (torch threads; use --wall).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 from torch import Tensor
+from torch.nn.utils import parametrize
 
 from src.bench import SHAPES, make_shape, make_views, ours_step, paper_encoder
 from src.models import buckets, encoder
@@ -50,8 +53,30 @@ def _keep(kernel_size: int, dilation: int, length: int) -> int:
     return live if live == 1 else kernel_size
 
 
+def _cached_step(enc, opt, views) -> Tensor:
+    """ours_step with the weight-norm weights computed once for all of the step's buckets."""
+    with parametrize.cached():
+        return ours_step(enc, opt, views)
+
+
+# Settings that live in a variant's own optimiser or step function, not in a module global:
+# {setting: {value: (Adam keyword arguments, step function)}}.
+PER_VARIANT = {
+    "adam": {"foreach": ({"foreach": True}, ours_step),
+             "fused": ({"foreach": False, "fused": True}, ours_step)},
+    "wnorm_cache": {"off": ({"foreach": True}, ours_step),
+                    "on": ({"foreach": True}, _cached_step)},
+}
+DEFAULT_VARIANT = ({"foreach": True}, ours_step)
+
+
 def _setter(setting: str, value: str) -> Callable[[], None]:
     """A function that puts `setting` to `value` for the steps that follow."""
+    if setting in PER_VARIANT:
+        if value not in PER_VARIANT[setting]:
+            raise SystemExit(f"{setting} takes {' or '.join(PER_VARIANT[setting])}; "
+                             f"got {value!r}")
+        return lambda: None  # the variant's optimiser and step function carry it
     if setting == "dead_taps":
         if value not in ("drop", "keep"):
             raise SystemExit(f"dead_taps takes drop or keep; got {value!r}")
@@ -65,8 +90,8 @@ def _setter(setting: str, value: str) -> Callable[[], None]:
         return lambda: setattr(buckets, "CALL_COST", int(value))
     if setting == "threads":
         return lambda: torch.set_num_threads(int(value))
-    raise SystemExit(f"unknown setting {setting!r}; choose dead_taps, leaky, call_cost or "
-                     "threads")
+    raise SystemExit(f"unknown setting {setting!r}; choose dead_taps, leaky, adam, "
+                     "wnorm_cache, call_cost or threads")
 
 
 def ab(shape_name: str, setting: str, values: list[str], steps: int, wall: bool) -> dict:
@@ -76,7 +101,10 @@ def ab(shape_name: str, setting: str, values: list[str], steps: int, wall: bool)
     base = paper_encoder(shape.series[0].shape[1])
     setters = [_setter(setting, v) for v in values]
     encoders = [copy.deepcopy(base) for _ in values]
-    optims = [torch.optim.Adam(e.parameters(), lr=1e-3, foreach=True) for e in encoders]
+    variants = [PER_VARIANT.get(setting, {}).get(v, DEFAULT_VARIANT) for v in values]
+    optims = [torch.optim.Adam(e.parameters(), lr=1e-3, **kw)
+              for e, (kw, _) in zip(encoders, variants, strict=True)]
+    step_fns = [fn for _, fn in variants]
     times: list[list[float]] = [[] for _ in values]
     losses: list[list[float]] = [[] for _ in values]
     clock = time.perf_counter if wall else time.thread_time
@@ -85,7 +113,7 @@ def ab(shape_name: str, setting: str, values: list[str], steps: int, wall: bool)
         for k in order:
             setters[k]()
             start = clock()
-            loss = ours_step(encoders[k], optims[k], batch)
+            loss = step_fns[k](encoders[k], optims[k], batch)
             if i >= 3:
                 times[k].append(clock() - start)
             losses[k].append(float(loss))

@@ -179,3 +179,19 @@ def test_in_place_leaky_relu_changes_no_loss_bit(monkeypatch):
     out = ab("japanesevowels", "leaky", ["copy", "inplace"], steps=5, wall=False)
     assert out["max_rel_loss_diff"] == 0.0 and out["copy_ms"] > 0 and out["inplace_ms"] > 0
     assert E.CausalBlock.forward is not inplace  # "copy" (the first variant) is restored
+
+
+@pytest.mark.parametrize("setting,values", [("adam", ["foreach", "fused"]),
+                                            ("wnorm_cache", ["off", "on"])])
+def test_the_ab_benchmark_times_the_inexact_options_and_they_stay_close(setting, values):
+    """python -m src.bench_ab adam=foreach,fused / wnorm_cache=off,on (docs/performance.md):
+    each variant trains with its own optimiser / step, so the losses differ, but only by
+    float rounding (not bit for bit, which is why neither is the default: 1.6e-7 and 7.5e-8
+    after 5 steps here); a wrong value is one line."""
+    from src.bench_ab import ab
+
+    out = ab("japanesevowels", setting, values, steps=5, wall=False)
+    assert 0 < out["max_rel_loss_diff"] < 1e-5  # 0: both variants ran the same code
+    assert all(out[f"{v}_ms"] > 0 for v in values)
+    with pytest.raises(SystemExit, match=f"{setting} takes"):
+        ab("japanesevowels", setting, [values[0], "nope"], steps=4, wall=False)
