@@ -181,17 +181,37 @@ def test_in_place_leaky_relu_changes_no_loss_bit(monkeypatch):
     assert E.CausalBlock.forward is not inplace  # "copy" (the first variant) is restored
 
 
-@pytest.mark.parametrize("setting,values", [("adam", ["foreach", "fused"]),
-                                            ("wnorm_cache", ["off", "on"])])
-def test_the_ab_benchmark_times_the_inexact_options_and_they_stay_close(setting, values):
+def test_the_ab_benchmark_gives_each_inexact_option_its_own_optimiser_and_step(monkeypatch):
     """python -m src.bench_ab adam=foreach,fused / wnorm_cache=off,on (docs/performance.md):
-    each variant trains with its own optimiser / step, so the losses differ, but only by
-    float rounding (not bit for bit, which is why neither is the default: 1.6e-7 and 7.5e-8
-    after 5 steps here); a wrong value is one line."""
-    from src.bench_ab import ab
+    the second variant really trains with torch's fused Adam / under parametrize.cached()
+    (recorded by spies), the losses stay within float rounding (neither is bit-exact, which
+    is why neither is the default), and a wrong value is one line."""
+    import contextlib
 
-    out = ab("japanesevowels", setting, values, steps=5, wall=False)
-    assert 0 < out["max_rel_loss_diff"] < 1e-5  # 0: both variants ran the same code
-    assert all(out[f"{v}_ms"] > 0 for v in values)
-    with pytest.raises(SystemExit, match=f"{setting} takes"):
-        ab("japanesevowels", setting, [values[0], "nope"], steps=4, wall=False)
+    import src.bench_ab as B
+
+    made, cached = [], []
+    real_adam, real_cached = torch.optim.Adam, B.parametrize.cached
+
+    def adam(params, **kw):
+        made.append(kw)
+        return real_adam(params, **kw)
+
+    @contextlib.contextmanager
+    def counting_cached():
+        cached.append(1)
+        with real_cached():
+            yield
+
+    monkeypatch.setattr(B.torch.optim, "Adam", adam)
+    monkeypatch.setattr(B.parametrize, "cached", counting_cached)
+    out = B.ab("japanesevowels", "adam", ["foreach", "fused"], steps=5, wall=False)
+    assert [kw.get("fused", False) for kw in made] == [False, True]
+    assert out["max_rel_loss_diff"] < 1e-5 and out["foreach_ms"] > 0 and out["fused_ms"] > 0
+    assert cached == []
+    out = B.ab("japanesevowels", "wnorm_cache", ["off", "on"], steps=5, wall=False)
+    assert len(cached) == 5  # one cached() per step of the "on" variant only
+    assert out["max_rel_loss_diff"] < 1e-5
+    for setting in ("adam", "wnorm_cache"):
+        with pytest.raises(SystemExit, match=f"{setting} takes"):
+            B.ab("japanesevowels", setting, ["nope", "other"], steps=4, wall=False)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -179,7 +180,9 @@ def test_resume_continues_the_wandb_run_under_its_id(tmp_path, one_thread):
     first, metrics = _train_then_resume(["logger=[wandb]"], run_dir, "wandb")
     assert metrics["steps"] == 6
     parts = sorted((run_dir / "wandb").glob("offline-run-*"))
-    assert len(parts) == 2 and all(p.name.endswith(f"-{first}") for p in parts)
+    # offline-run-<date>_<time>-<id>, with "-1" appended when both parts start in one second
+    ids = [re.fullmatch(r"offline-run-\d{8}_\d{6}-([a-z0-9]+)(-\d+)?", p.name) for p in parts]
+    assert len(parts) == 2 and all(m and m.group(1) == first for m in ids), parts
     assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"wandb": first}
     resumed = next(parts[1].glob("run-*.wandb")).read_bytes()
     assert b"train/loss" in resumed  # the resumed steps are logged into that run
