@@ -13,7 +13,8 @@ the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric fo
 --metrics picks others (an entry ending in "/" takes every metric with that prefix).
 --paper adds the paper's published numbers (src/paper_numbers.py) for the paper's datasets.
 --where key=value (repeatable) keeps the runs whose overrides hold it, e.g. the default bank
-mode's rows of a campaign that holds three.
+mode's rows of a campaign that holds three; key!=value the runs without that override; !key
+the runs that leave key at its default (e.g. --where '!dataset.problems': every UCI problem).
 """
 
 from __future__ import annotations
@@ -482,10 +483,21 @@ def write_plots(folder: Path, rows: list[Row], metrics: list[str], paper: bool,
 
 
 def matches(run: Run, where: list[str]) -> bool:
-    """Whether the run's overrides hold every `key=value` of where (a leading + or ~ on
-    either side is ignored; `key=value` is compared as written, e.g. model.bank.mode=online)."""
+    """Whether the run's overrides pass every condition of where: `key=value` (the run has
+    that override, compared as written, e.g. model.bank.mode=online), `key!=value` (it has
+    not), `!key` (it overrides no value of key: the config's default, e.g. `!dataset.problems`
+    for every UCI problem). A leading + or ~ on either side is ignored."""
     given = {o.lstrip("+~") for o in run.overrides}
-    return all(w.lstrip("+~") in given for w in where)
+    keys = {o.split("=", 1)[0] for o in given}
+
+    def holds(cond: str) -> bool:
+        if cond.startswith("!"):
+            return cond[1:].lstrip("+~") not in keys
+        if "!=" in cond:
+            return cond.lstrip("+~").replace("!=", "=", 1) not in given
+        return cond.lstrip("+~") in given
+
+    return all(holds(w) for w in where)
 
 
 def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None,
@@ -505,9 +517,9 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
     if not runs:
         raise SystemExit(f"error: no run folders (metrics.json or .hydra/) under {folder}")
     if where:
-        bad = [w for w in where if "=" not in w]
+        bad = [w for w in where if "=" not in w and not w.startswith("!")]
         if bad:
-            raise SystemExit(f"error: --where takes key=value; got {bad}")
+            raise SystemExit(f"error: --where takes key=value, key!=value or !key; got {bad}")
         kept = [r for r in runs if matches(r, where)]
         if not kept:
             raise SystemExit(f"error: none of the {len(runs)} runs under {folder} has the "
@@ -539,7 +551,8 @@ def main(argv: list[str] | None = None) -> None:
                              "e.g. cluster/,anomaly/auroc")
     parser.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
                         help="only the runs with this override (repeatable), e.g. "
-                             "--where model.bank.mode=online")
+                             "--where model.bank.mode=online; KEY!=VALUE: without it; "
+                             "!KEY: KEY left at its default")
     args = parser.parse_args(argv)
     if not args.folder.is_dir():
         raise SystemExit(f"error: {args.folder} is not a folder")

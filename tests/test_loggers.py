@@ -8,6 +8,7 @@ import csv
 import importlib.util
 import json
 import re
+import time
 import warnings
 from pathlib import Path
 
@@ -97,8 +98,9 @@ def test_wandb_offline_writes_its_run_folder(tracked_run):
     assert json.loads((files / "metrics.json").read_text()) == metrics
     assert {p.name.split("_")[0] for p in (files / "media" / "images" / "plots").glob("*.png")
             } == {"tsne", "anomaly", "confusion"}  # logged images
-    data = next(offline.glob("run-*.wandb")).read_bytes()  # the offline run's records
-    assert b'"optimizer":{"_target_":"torch.optim.Adam"' in data and b'"lr":0.001' in data
+    records = next(offline.glob("run-*.wandb"))  # the offline run's records
+    assert _wait_for_bytes(records, b'"lr":0.001', 60.0)
+    assert b'"optimizer":{"_target_":"torch.optim.Adam"' in records.read_bytes()
 
 
 def test_tensorboard_stays_the_default_and_single_form_configs_still_build(tmp_path):
@@ -184,5 +186,16 @@ def test_resume_continues_the_wandb_run_under_its_id(tmp_path, one_thread):
     ids = [re.fullmatch(r"offline-run-\d{8}_\d{6}-([a-z0-9]+)(-\d+)?", p.name) for p in parts]
     assert len(parts) == 2 and all(m and m.group(1) == first for m in ids), parts
     assert json.loads((run_dir / loggers.TRACKER_RUNS).read_text()) == {"wandb": first}
-    resumed = next(parts[1].glob("run-*.wandb")).read_bytes()
-    assert b"train/loss" in resumed  # the resumed steps are logged into that run
+    # the resumed steps are logged into that run. wandb's service process may still be
+    # writing the .wandb file after finish() returns (CI once read its 7-byte header alone)
+    assert _wait_for_bytes(next(parts[1].glob("run-*.wandb")), b"train/loss", 60.0)
+
+
+def _wait_for_bytes(path: Path, needle: bytes, timeout_s: float) -> bool:
+    """Whether `needle` appears in the file at `path` within `timeout_s` seconds."""
+    deadline = time.monotonic() + timeout_s
+    while needle not in path.read_bytes():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.5)
+    return True

@@ -270,3 +270,11 @@ def test_the_report_keeps_only_the_runs_where_asked(campaign, tmp_path):
     assert "0.600 ± 0.141 (n=2)" in (folder / "report.md").read_text()
     with pytest.raises(SystemExit, match="none of the 3 runs"):
         report(folder, where=["model.bank.mode=bogus"])
+    rows = report(folder, metrics=["cluster/nmi"], where=["model.bank.mode!=online"])
+    assert len(rows) == 1 and [r.metrics["cluster/nmi"] for r in rows[0].runs] == [0.9]
+    with pytest.raises(SystemExit, match="none of the 3 runs"):  # every run sets the mode
+        report(folder, where=["!model.bank.mode"])
+    rows = report(folder, metrics=["cluster/nmi"], where=["!dataset.problems", "!+x"])
+    assert sorted(m.metrics["cluster/nmi"] for r in rows for m in r.runs) == [0.5, 0.7, 0.9]
+    with pytest.raises(SystemExit, match="key!=value or !key"):
+        report(folder, where=["model.bank.mode"])
