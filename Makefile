@@ -4,6 +4,8 @@ VENV   ?= .venv
 TORCH  ?= torch==2.13.0
 # A GPU build: make install TORCH=torch==2.13.0 TORCH_INDEX=https://download.pytorch.org/whl/cu126
 TORCH_INDEX ?=
+# test workers (pytest-xdist; a test file stays on one worker, its fixtures made once)
+TEST_JOBS ?= 2
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
@@ -24,8 +26,8 @@ install: $(STAMP)  ## create .venv and install everything (TORCH=... [TORCH_INDE
 train: $(STAMP)  ## train TS-Rep on the bundled default data (BasicMotions) and score it
 	$(BIN)/python -m src.train $(ARGS)
 
-test: $(STAMP)  ## run the test suite (under 10 minutes on 2 cores)
-	$(BIN)/python -m pytest $(ARGS)
+test: $(STAMP)  ## run the test suite (under 10 minutes on 2 cores; TEST_JOBS=1: one process)
+	$(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile $(ARGS)
 
 test-slow: $(STAMP)  ## run the long real-data tests too
 	$(BIN)/python -m pytest -m slow $(ARGS)

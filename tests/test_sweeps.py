@@ -305,16 +305,16 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
     # clusterability only (what Table 8 reports): no SVM grid, no anomaly detection
     extra = [*TINY, *TINY_CNN, *SMALL_L, "dataset.eval.classify=false",
              "dataset.eval.nominal_class=null"]
-    args = ["experiment=ablation", "dataset=japanesevowels", "seed=0,1",
+    args = ["experiment=ablation", "dataset=japanesevowels", "seed=0",
             f"hydra.sweep.dir={tmp_path}", *extra, _exclude(extra)]
     multirun(args)
     jobs = _jobs(args)
-    assert len(jobs) == 10 and all(j.finished for j in jobs)
+    assert len(jobs) == 5 and all(j.finished for j in jobs)
     out = capsys.readouterr().out
-    assert "sweep: 10 jobs" in out and "10 finished now" in out
+    assert "sweep: 5 jobs" in out and "5 finished now" in out
     if LENGTH_PATCHED:
         lengths = {}
-        for j in jobs[::2]:
+        for j in jobs:
             dm = src.train.build_datamodule(j.cfg)
             lengths[j.overrides[0]] = set(dm.train_set.lengths) | set(dm.test_set.lengths)
         assert lengths["ablation=fixed_length"] == lengths["ablation=no_nn"] == {29}
@@ -322,7 +322,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
 
     rows = report(tmp_path, paper=True)
     assert [r.label for r in rows] == [f"ablation={c}" for c in _configurations("ablation")[1:]]
-    assert all(r.stats("cluster/nmi")[2] == 2 for r in rows)
+    assert all(r.stats("cluster/nmi")[2] == 1 for r in rows)  # seeds' grouping: test_records
 
     if not PATCHED:
         pytest.skip("train.py's main() does not call src.sweep.skip_finished yet "
@@ -330,9 +330,9 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
     before = _metrics_mtimes(tmp_path)
     multirun(args)
     out = capsys.readouterr().out
-    assert "10 already finished, skipped" in out
-    assert out.count("skipped (finished)") == 10
-    assert "10 skipped (finished before), 0 finished now, 0 not finished" in out
+    assert "5 already finished, skipped" in out
+    assert out.count("skipped (finished)") == 5
+    assert "5 skipped (finished before), 0 finished now, 0 not finished" in out
     assert _metrics_mtimes(tmp_path) == before
 
     # an unfinished job (metrics.json lost) is the only one run again
@@ -340,7 +340,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
     lost.unlink()
     multirun(args)
     out = capsys.readouterr().out
-    assert "9 already finished" in out and "1 finished now" in out
+    assert "4 already finished" in out and "1 finished now" in out
     assert lost.exists() and sweep.finished(jobs[3].run_dir)
 
 
