@@ -343,11 +343,10 @@ def column_name(metric: str) -> str:
     return ("train time (s)" if metric == TIME else metric) + f" {arrow}"
 
 
-def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
-                   runs: list[Run], paper: bool, stats: pd.DataFrame | None = None,
-                   warnings: list[str] | None = None, source: str | None = None) -> None:
-    """report.md: the table, what its cells are, warnings (mixing, unreadable record lines)
-    and the unfinished runs. source: where the runs come from, when not run folders."""
+def table_lines(rows: list[Row], metrics: list[str], paper: bool,
+                stats: pd.DataFrame | None = None) -> list[str]:
+    """The markdown table of report.md (header, rule, one line per row): what the docs paste
+    and src.doc_tables checks."""
     stats = summary(rows, metrics) if stats is None else stats
     head = ["configuration", "dataset", "runs"]
     columns = [[r.label.replace("|", "\\|") for r in rows], [r.dataset for r in rows],
@@ -366,8 +365,17 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
         if paper:
             head.append("paper")
             columns.append([_fmt_paper(_paper(r, m), m) for r in rows])
-    table = pd.DataFrame(dict(enumerate(columns)))
-    table.columns = head  # "paper" repeats: one beside each metric
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in zip(*columns)]
+    return lines
+
+
+def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
+                   runs: list[Run], paper: bool, stats: pd.DataFrame | None = None,
+                   warnings: list[str] | None = None, source: str | None = None) -> None:
+    """report.md: the table, what its cells are, warnings (mixing, unreadable record lines)
+    and the unfinished runs. source: where the runs come from, when not run folders."""
+    stats = summary(rows, metrics) if stats is None else stats
     lines = [f"# Report: {folder}", ""]
     if source:
         lines += [f"Runs from {source}.", ""]
@@ -386,9 +394,7 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
                               if paper_numbers.paper_dataset(r.dataset) is None})
         if unpublished:
             lines.append(f"The paper has no numbers for {', '.join(unpublished)}.")
-    lines += ["", "| " + " | ".join(table.columns) + " |", "|" + "---|" * table.shape[1]]
-    lines += ["| " + " | ".join(cells) + " |"
-              for cells in table.itertuples(index=False, name=None)]
+    lines += [""] + table_lines(rows, metrics, paper, stats)
     if paper:
         lines += _published_only(rows, metrics)
     unfinished = [r for r in runs if not r.finished]
@@ -500,10 +506,11 @@ def matches(run: Run, where: list[str]) -> bool:
     return all(holds(w) for w in where)
 
 
-def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None,
-           where: list[str] | None = None) -> list[Row]:
-    """Write report.md, report.csv and the plots into `folder`; return the rows.
-    where: keep only the runs whose overrides hold each of these `key=value` (`matches`)."""
+def select(folder: str | Path, where: list[str] | None = None
+           ) -> tuple[list[Run], str | None, list[str]]:
+    """The runs of `folder` (its records, else its run folders) that pass `where`, where they
+    come from (None: run folders, unfiltered) and the problems of unreadable record lines.
+    Exits with one line when nothing is left."""
     folder = Path(folder)
     source, problems = None, []
     if (folder / records.RUNS_FILE).is_file():
@@ -526,6 +533,15 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
                              f"overrides {where}")
         runs = kept
         source = f"{source or 'the run folders'}, only those with {' '.join(where)}"
+    return runs, source, problems
+
+
+def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None,
+           where: list[str] | None = None) -> list[Row]:
+    """Write report.md, report.csv and the plots into `folder`; return the rows.
+    where: keep only the runs whose overrides hold each of these `key=value` (`matches`)."""
+    folder = Path(folder)
+    runs, source, problems = select(folder, where)
     rows = group(runs, folder)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)
@@ -539,7 +555,8 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
     return rows
 
 
-def main(argv: list[str] | None = None) -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line of src.report (src.doc_tables parses the pasted commands with it)."""
     parser = argparse.ArgumentParser(prog="python -m src.report", description=__doc__.split("\n")[0])
     parser.add_argument("folder", type=Path,
                         help="a multirun folder (outputs/multirun/<time>) or a campaign's "
@@ -553,7 +570,11 @@ def main(argv: list[str] | None = None) -> None:
                         help="only the runs with this override (repeatable), e.g. "
                              "--where model.bank.mode=online; KEY!=VALUE: without it; "
                              "!KEY: KEY left at its default")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
     if not args.folder.is_dir():
         raise SystemExit(f"error: {args.folder} is not a folder")
     from src import search_report  # a hyperparameter search folder: its own report

@@ -12,7 +12,7 @@ from tests.conftest import REPO, train_cli
 
 # The command-line entry points: they sit on top and only import downwards.
 ENTRY_POINTS = {"src.train", "src.evaluate", "src.encode", "src.export", "src.report",
-                "src.bench", "src.bench_ab", "src.data.download"}
+                "src.bench", "src.bench_ab", "src.data.download", "src.doc_tables"}
 
 
 def _modules() -> dict[str, Path]:
