@@ -111,7 +111,7 @@ def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
             print(f"{name}:{pasted.start + 1}: rewrote the table of "
                   f"{COMMAND} {shlex.join(pasted.argv)}", file=sys.stderr)
             continue
-        k = next((j for j, (a, b) in enumerate(zip(old, fresh)) if a != b),
+        k = next((j for j, (a, b) in enumerate(zip(old, fresh, strict=False)) if a != b),
                  min(len(old), len(fresh)))
         messages.append(
             f"{name}:{pasted.start + k + 1}: the table of {COMMAND} {shlex.join(pasted.argv)} "

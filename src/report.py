@@ -366,7 +366,7 @@ def table_lines(rows: list[Row], metrics: list[str], paper: bool,
             head.append("paper")
             columns.append([_fmt_paper(_paper(r, m), m) for r in rows])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(cells) + " |" for cells in zip(*columns)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in zip(*columns, strict=True)]
     return lines
 
 
