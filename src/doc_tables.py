@@ -97,6 +97,7 @@ def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
     lines = path.read_text().splitlines()
     tables, problems = find_tables(lines, name)
     messages = list(problems)
+    rewritten = False
     for pasted in reversed(tables):  # from the end: replacing keeps earlier line numbers
         try:
             fresh = rebuild(pasted.argv, root)
@@ -108,6 +109,7 @@ def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
             continue
         if write:
             lines[pasted.start:pasted.stop] = fresh
+            rewritten = True
             print(f"{name}:{pasted.start + 1}: rewrote the table of "
                   f"{COMMAND} {shlex.join(pasted.argv)}", file=sys.stderr)
             continue
@@ -118,7 +120,7 @@ def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
             f"differs from its records ({len(old)} pasted lines, {len(fresh)} rebuilt)\n"
             f"  pasted:  {old[k] if k < len(old) else '(nothing)'}\n"
             f"  rebuilt: {fresh[k] if k < len(fresh) else '(nothing)'}")
-    if write:
+    if rewritten:  # a file whose tables all match is left untouched
         path.write_text("\n".join(lines) + "\n")
     return messages
 
