@@ -96,3 +96,19 @@ def test_the_command_line_exits_1_on_a_difference(tmp_path, campaign, capsys):
     doc_tables.main([str(doc), "--write"])
     doc_tables.main([str(doc)])
     assert "1 tables in 1 files match their records" in capsys.readouterr().out
+
+
+def test_write_leaves_a_matching_file_untouched(tmp_path, campaign):
+    """--write rewrites only a file with a differing table: a matching file keeps its bytes
+    (here without the final newline that a rewrite adds) and its
+    modification time."""
+    doc = tmp_path / "doc.md"
+    body = "\n".join([f"<!-- table: python -m src.report {campaign} -->",
+                      *doc_tables.rebuild([str(campaign)]), "no final newline"])
+    doc.write_text(body)
+    before = doc.stat().st_mtime_ns
+    assert doc_tables.check_file(doc, write=True, root=tmp_path) == []
+    assert doc.read_text() == body and doc.stat().st_mtime_ns == before
+    doc.write_text(body.replace("(n=1)", "(n=3)", 1))
+    assert doc_tables.check_file(doc, write=True, root=tmp_path) == []
+    assert doc.read_text() == body + "\n"  # rewritten: the table repaired, a final newline
