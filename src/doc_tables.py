@@ -84,7 +84,7 @@ def rebuild(argv: list[str], root: Path = ROOT) -> list[str]:
     if not folder.is_dir():
         raise SystemExit(f"error: {args.folder} is not a folder (under {root})")
     runs, _, _ = report.select(folder, args.where)
-    rows = report.group(runs, folder)
+    rows = report.group(runs, folder, tuple(args.over))
     wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
     return report.table_lines(rows, report.select_metrics(runs, wanted), args.paper)
 

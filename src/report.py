@@ -190,19 +190,27 @@ def collect(folder: str | Path) -> list[Run]:
     return [_read_run(path) for path in records.run_folders(folder)]
 
 
-def _seedless(run: Run, folder: Path) -> tuple[str, ...]:
+def _key_of(override: str) -> str:
+    return override.lstrip("+").split("=", 1)[0]
+
+
+def _seedless(run: Run, folder: Path, over: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The run's configuration: its identity overrides without the `over` keys (pooled like
+    seeds), else (run folders without overrides) its folder."""
     if run.overrides:
-        return records.identity_overrides(run.overrides)
+        return tuple(o for o in records.identity_overrides(run.overrides)
+                     if _key_of(o) not in over)
     rel = run.path.relative_to(folder)
     parent = rel.parent if re.fullmatch(r"seed-?\d+", rel.name) else rel
     return (str(parent),)
 
 
-def group(runs: list[Run], folder: str | Path) -> list[Row]:
-    """One Row per configuration, in the sweep's job order; labels name what differs."""
+def group(runs: list[Run], folder: str | Path, over: tuple[str, ...] = ()) -> list[Row]:
+    """One Row per configuration, in the sweep's job order; labels name what differs.
+    over: override keys pooled like seeds (e.g. dataset.fold: one row over the folds)."""
     rows: dict[tuple[str, ...], Row] = {}
     for run in runs:
-        key = _seedless(run, Path(folder))
+        key = _seedless(run, Path(folder), over)
         rows.setdefault(key, Row(key)).runs.append(run)
 
     def order(row: Row) -> tuple:
@@ -252,10 +260,16 @@ def _facets(runs: list[Run]) -> list[tuple[str, list[str]]]:
     ]
 
 
-def mixing(rows: list[Row]) -> list[str]:
+def _pooled(run: Run, over: tuple[str, ...]) -> tuple[str, ...]:
+    """The run's values of the `over` keys ("dataset.fold=3"), sorted."""
+    return tuple(sorted(o.lstrip("+") for o in run.overrides if _key_of(o) in over))
+
+
+def mixing(rows: list[Row], over: tuple[str, ...] = ()) -> list[str]:
     """Warnings for one table: each of code version, library versions, CPU model and thread
     count that takes more than one value over its runs (with the runs of each value and the
-    rows that mix them), and rows holding one seed more than once."""
+    rows that mix them), and rows holding one seed (with the same `over` values) more than
+    once."""
     runs = [run for row in rows for run in row.runs]
     owner = [row for row in rows for _ in row.runs]
     out = []
@@ -279,11 +293,12 @@ def mixing(rows: list[Row]) -> list[str]:
             "; each row has one (the rows differ)"
         out.append(f"this table mixes {name}: {text}{where}")
     for row in rows:
-        seeds = [r.metrics.get("seed") for r in row.runs]
-        twice = sorted({s for s in seeds if s is not None and seeds.count(s) > 1}, key=str)
+        seeds = [(r.metrics.get("seed"), _pooled(r, over)) for r in row.runs]
+        twice = sorted({s for s in seeds if s[0] is not None and seeds.count(s) > 1}, key=str)
         if twice:
-            out.append(f"row {row.label} holds seed {', '.join(map(str, twice))} more than "
-                       "once (its mean counts each)")
+            which = ", ".join(" ".join(map(str, (s, *pooled))) for s, pooled in twice)
+            out.append(f"row {row.label} holds seed {which} more than once (its mean counts "
+                       "each)")
     return out
 
 
@@ -372,9 +387,11 @@ def table_lines(rows: list[Row], metrics: list[str], paper: bool,
 
 def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str],
                    runs: list[Run], paper: bool, stats: pd.DataFrame | None = None,
-                   warnings: list[str] | None = None, source: str | None = None) -> None:
+                   warnings: list[str] | None = None, source: str | None = None,
+                   over: tuple[str, ...] = ()) -> None:
     """report.md: the table, what its cells are, warnings (mixing, unreadable record lines)
-    and the unfinished runs. source: where the runs come from, when not run folders."""
+    and the unfinished runs. source: where the runs come from, when not run folders. over:
+    the override keys pooled like seeds."""
     stats = summary(rows, metrics) if stats is None else stats
     lines = [f"# Report: {folder}", ""]
     if source:
@@ -383,7 +400,8 @@ def write_markdown(path: Path, folder: Path, rows: list[Row], metrics: list[str]
         lines += [f"**Warning:** {w}", ""]
     n_open = sum(not r.finished for r in runs)
     lines.append(f"{len(runs)} runs in {len(rows)} configurations; {n_open} not finished. "
-                 "Cells: mean ± sample std (ddof 1) over seeds (n = seeds with the metric); "
+                 f"Cells: mean ± sample std (ddof 1) over {_over_text(over)} "
+                 "(n = runs with the metric); "
                  "**bold**: best mean of the column for that dataset (↑ higher is better, "
                  "↓ lower). Train time: the fit's wall time without clusterability scoring.")
     if paper:
@@ -536,20 +554,26 @@ def select(folder: str | Path, where: list[str] | None = None
     return runs, source, problems
 
 
+def _over_text(over: tuple[str, ...]) -> str:
+    return " and ".join(["seeds", *(f"the values of {k}" for k in over)])
+
+
 def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = None,
-           where: list[str] | None = None) -> list[Row]:
+           where: list[str] | None = None, over: list[str] | None = None) -> list[Row]:
     """Write report.md, report.csv and the plots into `folder`; return the rows.
-    where: keep only the runs whose overrides hold each of these `key=value` (`matches`)."""
+    where: keep only the runs whose overrides hold each of these `key=value` (`matches`).
+    over: override keys pooled like seeds (`group`)."""
     folder = Path(folder)
+    pooled = tuple(over or ())
     runs, source, problems = select(folder, where)
-    rows = group(runs, folder)
+    rows = group(runs, folder, pooled)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)
-    notes = problems + mixing(rows)
+    notes = problems + mixing(rows, pooled)
     for note in notes:
         print(f"warning: {note}", file=sys.stderr, flush=True)
     write_markdown(folder / "report.md", folder, rows, columns, runs, paper, stats, notes,
-                   source)
+                   source, pooled)
     write_csv(folder / "report.csv", rows, columns, paper, stats)
     write_plots(folder, rows, columns, paper, stats)
     return rows
@@ -570,6 +594,10 @@ def parser() -> argparse.ArgumentParser:
                         help="only the runs with this override (repeatable), e.g. "
                              "--where model.bank.mode=online; KEY!=VALUE: without it; "
                              "!KEY: KEY left at its default")
+    parser.add_argument("--over", action="append", default=[], metavar="KEY",
+                        help="pool the runs that differ only in this override (repeatable) "
+                             "into one row, like seeds: e.g. --over dataset.fold gives "
+                             "mean ± std over the folds of a k-fold protocol")
     return parser
 
 
@@ -581,7 +609,8 @@ def main(argv: list[str] | None = None) -> None:
     if search_report.is_search_folder(args.folder):
         return search_report.main(args.folder)
     wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
-    rows = report(args.folder, paper=args.paper, metrics=wanted, where=args.where)
+    rows = report(args.folder, paper=args.paper, metrics=wanted, where=args.where,
+                  over=args.over)
     print(f"{len(rows)} configurations: {args.folder / 'report.md'}, "
           f"{args.folder / 'report.csv'}")
 

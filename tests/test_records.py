@@ -278,3 +278,33 @@ def test_the_report_keeps_only_the_runs_where_asked(campaign, tmp_path):
     assert sorted(m.metrics["cluster/nmi"] for r in rows for m in r.runs) == [0.5, 0.7, 0.9]
     with pytest.raises(SystemExit, match="key!=value or !key"):
         report(folder, where=["model.bank.mode"])
+
+
+def test_over_pools_the_folds_of_a_kfold_protocol_into_one_row(campaign, tmp_path):
+    """--over dataset.fold: the runs that differ only in their fold are one row, its cells
+    mean ± std over the folds; another configuration stays its own row; a fold recorded twice
+    is warned about, one seed over five folds is not."""
+    rec = records.record_of(next((campaign / "sweep").rglob("seed0")), "folds", "s/seed0")
+    lines = []
+    jobs = [("tsrep_l100", f, 0.9 + 0.01 * f) for f in range(5)] + [("tsrep_l512", 0, 0.5)]
+    for cls, fold, acc in jobs:
+        r = json.loads(json.dumps(rec))
+        r.update(seed=0, run=f"s/{cls}/fold{fold}",
+                 overrides=[o for o in r["overrides"] if not o.startswith("seed=")]
+                 + [f"classification={cls}", f"dataset.fold={fold}", "seed=0"])
+        r["metrics"].update({"seed": 0, "classify/acc": acc})
+        lines.append(json.dumps(r))
+    folder = tmp_path / "folds"
+    folder.mkdir()
+    (folder / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    assert len(report(folder, metrics=["classify/acc"])) == 6  # one row per fold
+    rows = report(folder, metrics=["classify/acc"], over=["dataset.fold"])
+    assert [len(r.runs) for r in rows] == [5, 1]
+    mean, std, n = rows[0].stats("classify/acc")
+    assert (round(mean, 6), round(std, 6), n) == (0.92, round(0.01 * (2.5 ** 0.5), 6), 5)
+    text = (folder / "report.md").read_text()
+    assert "0.920 ± 0.016 (n=5)" in text and "the values of dataset.fold" in text
+    assert "more than once" not in text
+    (folder / "runs.jsonl").write_text("\n".join([*lines, lines[3]]) + "\n")  # fold 3 twice
+    report(folder, metrics=["classify/acc"], over=["dataset.fold"])
+    assert "holds seed 0 dataset.fold=3 more than once" in (folder / "report.md").read_text()
