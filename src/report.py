@@ -1,5 +1,5 @@
 """Tables of a multirun folder or a campaign's records: `python -m src.report <folder>
-[--paper] [--metrics a,b/] [--where key=value ...]`.
+[--paper] [--metrics a,b/] [--where key=value ...] [--over key ...]`.
 
 <folder> is an outputs/ (multirun) folder, or results/<campaign> whose runs.jsonl (src.records)
 gives the runs; the same runs give the same tables either way. Writes into the folder: report.md and report.csv (one row per configuration, its seeds
@@ -15,6 +15,8 @@ the experiment's `report.metrics` (conf/experiment/*.yaml), else every metric fo
 --where key=value (repeatable) keeps the runs whose overrides hold it, e.g. the default bank
 mode's rows of a campaign that holds three; key!=value the runs without that override; !key
 the runs that leave key at its default (e.g. --where '!dataset.problems': every UCI problem).
+--over key (repeatable) drops key from the configuration too, pooling its values like seeds:
+--over dataset.fold gives one row per configuration, mean ± std over the folds.
 """
 
 from __future__ import annotations
