@@ -142,7 +142,8 @@ def libraries(env: dict[str, Any]) -> dict[str, Any]:
 
 # --- identity --------------------------------------------------------------------------------
 
-def _key(override: str) -> str:
+def override_key(override: str) -> str:
+    """"+a.b=1" -> "a.b" (Hydra's +/~ prefixes dropped)."""
     return override.lstrip("+~").partition("=")[0]
 
 
@@ -150,8 +151,8 @@ def identity_overrides(overrides: list[str]) -> tuple[str, ...]:
     """A run's overrides as its identity counts them: without seed, Hydra's keys and
     IDENTITY_IGNORED, a leading "+" dropped, sorted."""
     kept = {o.lstrip("+") for o in overrides
-            if _key(o) != "seed" and not _key(o).startswith("hydra")
-            and _key(o) not in IDENTITY_IGNORED}
+            if override_key(o) != "seed" and not override_key(o).startswith("hydra")
+            and override_key(o) not in IDENTITY_IGNORED}
     return tuple(sorted(kept))
 
 
@@ -214,7 +215,7 @@ def record_of(run_dir: str | Path, campaign: str | None = None,
     env = _read_json(files.environment) if files.environment.is_file() else {}
     code = env.pop("code", None) or {"commit": None, "dirty": None, "source_hash": None}
     overrides = [str(o) for o in _read_yaml(files.overrides) or []
-                 if not _key(str(o)).startswith("hydra")]
+                 if not override_key(str(o)).startswith("hydra")]
     cfg = _read_yaml(files.config) or {}
     hydra = (_read_yaml(files.hydra / "hydra.yaml") or {}).get("hydra") or {}
     choices = {k: str(v) for k, v in ((hydra.get("runtime") or {}).get("choices") or {}).items()
@@ -248,7 +249,7 @@ def normalise(record: dict[str, Any]) -> dict[str, Any]:
                        **({"note": note.strip("() ")} if note else {})}
     rec.setdefault("seed", (rec.get("metrics") or {}).get("seed"))
     if rec.get("threads") is None:
-        given = [o.partition("=")[2] for o in rec.get("overrides") or [] if _key(o) == "threads"]
+        given = [o.partition("=")[2] for o in rec.get("overrides") or [] if override_key(o) == "threads"]
         rec["threads"] = int(given[-1]) if given and given[-1].isdigit() else None
     rec.setdefault("environment", {})
     return rec

@@ -192,16 +192,12 @@ def collect(folder: str | Path) -> list[Run]:
     return [_read_run(path) for path in records.run_folders(folder)]
 
 
-def _key_of(override: str) -> str:
-    return override.lstrip("+").split("=", 1)[0]
-
-
 def _seedless(run: Run, folder: Path, over: tuple[str, ...] = ()) -> tuple[str, ...]:
     """The run's configuration: its identity overrides without the `over` keys (pooled like
     seeds), else (run folders without overrides) its folder."""
     if run.overrides:
         return tuple(o for o in records.identity_overrides(run.overrides)
-                     if _key_of(o) not in over)
+                     if records.override_key(o) not in over)
     rel = run.path.relative_to(folder)
     parent = rel.parent if re.fullmatch(r"seed-?\d+", rel.name) else rel
     return (str(parent),)
@@ -264,7 +260,8 @@ def _facets(runs: list[Run]) -> list[tuple[str, list[str]]]:
 
 def _pooled(run: Run, over: tuple[str, ...]) -> tuple[str, ...]:
     """The run's values of the `over` keys ("dataset.fold=3"), sorted."""
-    return tuple(sorted(o.lstrip("+") for o in run.overrides if _key_of(o) in over))
+    return tuple(sorted(o.lstrip("+") for o in run.overrides
+                        if records.override_key(o) in over))
 
 
 def mixing(rows: list[Row], over: tuple[str, ...] = ()) -> list[str]:

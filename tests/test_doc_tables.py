@@ -100,8 +100,7 @@ def test_the_command_line_exits_1_on_a_difference(tmp_path, campaign, capsys):
 
 def test_write_leaves_a_matching_file_untouched(tmp_path, campaign):
     """--write rewrites only a file with a differing table: a matching file keeps its bytes
-    (here without the final newline that a rewrite adds) and its
-    modification time."""
+    (here without the final newline that a rewrite adds) and its modification time."""
     doc = tmp_path / "doc.md"
     body = "\n".join([f"<!-- table: python -m src.report {campaign} -->",
                       *doc_tables.rebuild([str(campaign)]), "no final newline"])
