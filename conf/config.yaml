@@ -52,6 +52,7 @@ eval:
   after_train: true   # run src.evaluate's downstream tasks at the end of training
   svm_jobs: null      # processes for the SVM grid's 50 fits; null = threads (else the CPU count)
   svm_max_iter: null  # libsvm iterations per fit; null = 10^6 (src.evaluation.classify.MAX_ITER); the reference: 10000000
+  svm_kernel: null    # null = precomputed: the RBF kernel matrix formed once by BLAS (same SVM, 10-100x faster on wide features); libsvm: libsvm forms each value, as the reference (src.evaluation.classify.KERNELS)
   plots: true         # t-SNE / ROC / confusion-matrix figures (false: metrics only, faster sweeps)
 
 # A fresh run refuses a run folder that already holds a run (resume=true continues it);

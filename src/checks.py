@@ -110,10 +110,16 @@ def check_key(cfg: DictConfig, key: str) -> None:
 def check_config(cfg: DictConfig) -> None:
     """Refuse config values that cannot give a run, before any data is read: every key of
     RANGES that the config has (the training keys only for trained models)."""
+    from src.evaluation.classify import KERNELS
+
     trained = trains(cfg)
     for key, limits in RANGES.items():
         if trained or not limits.trained_only:
             check_key(cfg, key)
+    kernel = OmegaConf.select(cfg, "eval.svm_kernel", default=None)
+    if kernel is not None and kernel not in KERNELS:
+        raise ConfigError(f"eval.svm_kernel={kernel!r}: expected one of {', '.join(KERNELS)} "
+                          "(null: precomputed)")
     if not trained:
         return
     sampler = cfg.model.get("sampler") or {}
@@ -165,7 +171,7 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
 
 
 RESUME_ALLOWED = ("trainer.max_steps", "threads", "eval.after_train", "eval.svm_jobs",
-                  "eval.svm_max_iter", "eval.plots", "results", "results_root")
+                  "eval.svm_max_iter", "eval.svm_kernel", "eval.plots", "results", "results_root")
 
 
 def as_plain(value: Any) -> Any:

@@ -97,15 +97,17 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     return merge_metrics(metrics_path, metrics, skipped, notes)
 
 
-def svm_settings(cfg: DictConfig) -> dict[str, int | bool]:
+def svm_settings(cfg: DictConfig) -> dict[str, int | bool | str]:
     """The SVM grid's processes (`eval.svm_jobs`, null: `threads`, else the CPU count),
-    libsvm's `eval.svm_max_iter` (null: src.evaluation.classify.MAX_ITER) and whether the
+    libsvm's `eval.svm_max_iter` (null: src.evaluation.classify.MAX_ITER), how the kernel
+    reaches libsvm (`eval.svm_kernel`, null: src.evaluation.classify.KERNEL) and whether the
     figures are drawn (`eval.plots`, default true)."""
-    from src.evaluation.classify import MAX_ITER
+    from src.evaluation.classify import KERNEL, MAX_ITER
 
     ev = cfg.get("eval") or {}
     jobs = ev.get("svm_jobs") or cfg.get("threads") or os.cpu_count() or 1
     return {"svm_jobs": int(jobs), "svm_max_iter": int(ev.get("svm_max_iter") or MAX_ITER),
+            "svm_kernel": str(ev.get("svm_kernel") or KERNEL),
             "plots": bool(ev.get("plots", True))}
 
 

@@ -155,17 +155,67 @@ def test_svm_subsamples_large_training_sets_stratified(monkeypatch):
     assert svm.shape_fit_ == (60, 6)  # the best C was refit on the subsample
 
 
+@pytest.mark.parametrize("kernel", classify_mod.KERNELS)
 @pytest.mark.parametrize("seed,spread", [(0, 0.5), (1, 1.0), (2, 2.0), (3, 0.2)])
-def test_grid_search_chooses_what_gridsearchcv_chooses(seed, spread):
-    """The hand-written grid (parallel folds, convergence recorded) is GridSearchCV's."""
+def test_grid_search_chooses_what_gridsearchcv_chooses(seed, spread, kernel):
+    """The hand-written grid (parallel folds, convergence recorded) is GridSearchCV's on
+    sklearn's own RBF SVC, whichever way the kernel reaches libsvm."""
     from sklearn.model_selection import GridSearchCV
 
     z, y = _blobs(12, 4, 8, spread=spread, seed=seed)
-    ref = GridSearchCV(classify_mod._svc(), {"C": list(C_GRID)}, cv=5).fit(z, y)
-    best, means, unconverged = classify_mod.grid_search_c(z, y, n_jobs=2)
+    ref = GridSearchCV(classify_mod._svc(kernel="libsvm"), {"C": list(C_GRID)}, cv=5).fit(z, y)
+    best, means, unconverged = classify_mod.grid_search_c(z, y, n_jobs=2, kernel=kernel)
     assert best == ref.best_params_["C"]
     np.testing.assert_allclose(means, ref.cv_results_["mean_test_score"])
     assert unconverged == []
+
+
+@pytest.mark.parametrize("C", [0.01, 1.0, 100.0])
+def test_precomputed_kernel_svm_is_sklearns_rbf_svm(C):
+    """The same SVM problem as SVC(kernel="rbf", gamma="scale"): the same gamma, support
+    vectors, predictions, and decision values up to libsvm's tolerance."""
+    from sklearn.svm import SVC
+
+    z, y = _blobs(40, 3, 20, spread=1.5, seed=0)  # overlapping: a soft margin matters
+    zt, yt = _blobs(30, 3, 20, spread=1.5, seed=1)
+    ref = SVC(C=C, kernel="rbf", gamma="scale").fit(z, y)
+    ours = classify_mod.PrecomputedRBFSVC(C=C).fit(z, y)
+    assert ours.gamma_ == pytest.approx(ref._gamma, rel=1e-12)
+    np.testing.assert_array_equal(ours.svc_.support_, ref.support_)
+    np.testing.assert_array_equal(ours.predict(zt), ref.predict(zt))
+    np.testing.assert_allclose(ours.svc_.decision_function(ours.kernel(zt)),
+                               ref.decision_function(zt), atol=1e-4)
+    assert ours.score(zt, yt) == ref.score(zt, yt)
+    assert ours.shape_fit_ == ref.shape_fit_ and ours.C == C
+    # predicting in chunks is predicting at once
+    np.testing.assert_array_equal(ours.predict(zt, chunk=7), ours.predict(zt))
+    assert ours.predict(zt[:0]).shape == (0,)
+
+
+def test_precomputed_distances_survive_features_far_from_zero():
+    """|a|^2 + |b|^2 - 2ab cancels catastrophically on features near 1e8 (sensor counts,
+    timestamps: unshifted, float64 loses the distances of unit-scale differences there);
+    the shift by the column means keeps them exact, and identical rows at distance 0."""
+    from scipy.spatial.distance import cdist
+
+    z, y = _blobs(30, 3, 6, spread=3.0, seed=0)
+    zt, _ = _blobs(10, 3, 6, spread=3.0, seed=1)
+    far = 1e8 + np.arange(6) * 1e7
+    d2 = classify_mod.sq_distances(zt + far, z + far)
+    np.testing.assert_allclose(d2, cdist(zt, z, "sqeuclidean"), rtol=1e-6, atol=1e-6)
+    same = classify_mod.sq_distances(z, z)
+    assert same.min() >= 0.0 and np.abs(np.diag(same)).max() < 1e-9
+
+
+def test_unknown_svm_kernel_is_refused_before_training():
+    from src.checks import ConfigError, check_config
+
+    with pytest.raises(ConfigError, match="eval.svm_kernel='rbf2': expected one of "
+                                          "precomputed, libsvm"):
+        check_config(compose_cfg(["model=tsrep", "eval.svm_kernel=rbf2"]))
+    check_config(compose_cfg(["model=tsrep", "eval.svm_kernel=libsvm"]))
+    with pytest.raises(ValueError, match="eval.svm_kernel='rbf2'"):
+        fit_svm(*_blobs(20, 3, 4, spread=3.0, seed=0), kernel="rbf2")
 
 
 def test_svm_fit_stopped_at_max_iter_is_recorded_not_hidden():

@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 from src.data.series import SeriesSet, class_index, subset
 from src.evaluation import plots
 from src.evaluation.anomaly import detect_anomalies
-from src.evaluation.classify import MAX_ITER, classify
+from src.evaluation.classify import KERNEL, MAX_ITER, classify
 
 log = logging.getLogger(__name__)
 
@@ -41,8 +41,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
                              step: int = 0, cluster_dim: int | None = None,
                              skipped: dict[str, str] | None = None,
                              notes: dict[str, str] | None = None, svm_jobs: int = 1,
-                             svm_max_iter: int = MAX_ITER, plots: bool = True
-                             ) -> dict[str, float]:
+                             svm_max_iter: int = MAX_ITER, plots: bool = True,
+                             svm_kernel: str = KERNEL) -> dict[str, float]:
     """Run clusterability (train and test), then anomaly detection and classification where
     eval_cfg enables them; return the flat metrics.
 
@@ -59,6 +59,7 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     clusterability one per class of the dataset.
     notes: filled with {metric key: warning} for a metric computed with a caveat (SVM fits
     that libsvm stopped at svm_max_iter). svm_jobs: processes for the SVM grid's 50 fits.
+    svm_kernel: how the RBF kernel reaches libsvm (src.evaluation.classify.KERNELS).
     plots: False skips the figures and the embedding projector (t-SNE is most of a small
     dataset's scoring time); the metrics are the same.
 
@@ -72,11 +73,12 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
         return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed,
                          out_dir if plots else None,
                          writer if plots else None, step, cluster_dim, skipped, notes,
-                         svm_jobs, svm_max_iter)
+                         svm_jobs, svm_max_iter, svm_kernel)
 
 
 def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
-              step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter) -> dict[str, float]:
+              step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter, svm_kernel
+              ) -> dict[str, float]:
     from src.evaluation.cluster import clusterability
 
     y_train, y_test = np.asarray(y_train), np.asarray(y_test)
@@ -109,7 +111,7 @@ def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out
         cv10 = bool(_enabled(eval_cfg, "cv10"))
         try:
             result = classify(z_train, y_train, z_test, y_test, cv10=cv10, n_jobs=svm_jobs,
-                              max_iter=svm_max_iter)
+                              max_iter=svm_max_iter, kernel=svm_kernel)
         except ValueError as e:  # e.g. fewer series than folds
             _skip(skipped, ["classify/acc"] + (["classify/cv10_acc"] if cv10 else []), e)
         else:
