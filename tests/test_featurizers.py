@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hydra.utils import instantiate
 
-from src.data.series import SeriesSet
+from src.data.series import DataError, SeriesSet
 from src.evaluation.classify import classify
 from src.models.featurizers import DTWKNN, MiniRocketFeatures, RawFeatures, resample
 from src.train import build_datamodule
@@ -96,4 +96,60 @@ def test_dtw_knn_classifies_unequal_lengths_and_clones_unfitted(japanesevowels):
     assert pred.shape == (370,) and pred.dtype == np.int64
     assert (pred == japanesevowels.test.labels).mean() >= 0.85  # measured 0.951 (0.959 with all 270)
     clone = knn.clone()
-    assert clone.window == knn.window and not hasattr(clone, "knn_")
+    assert (clone.window, clone.engine) == (knn.window, knn.engine)
+    assert not hasattr(clone, "train_") and not hasattr(clone, "knn_")
+    # the aeon engine (the reference's classifier) finds the same neighbours
+    aeon = DTWKNN(engine="aeon").fit(sub)
+    np.testing.assert_array_equal(aeon.predict(japanesevowels.test), pred)
+
+
+def _ragged(rng, n: int, channels: int, low: int, high: int) -> list[np.ndarray]:
+    return [np.cumsum(rng.normal(size=(int(rng.integers(low, high)), channels)), axis=0)
+            for _ in range(n)]
+
+
+@pytest.mark.parametrize("low,high", [(85, 86), (2, 30)])  # equal lengths, and ragged
+def test_numba_dtw_search_is_aeons_dtw(low, high):
+    """The pruned search returns aeon's full-DTW distance to the nearest train series and
+    its index (ties, here a duplicated series: the lowest index)."""
+    from aeon.distances import dtw_distance, dtw_pairwise_distance
+
+    from src.models.dtw import dtw_bounded, nearest, pack
+
+    rng = np.random.default_rng(0)
+    train, test = _ragged(rng, 120, 3, low, high), _ragged(rng, 25, 3, low, high)
+    train[70] = test[3].copy()  # an exact match ...
+    train[90] = test[3].copy()  # ... twice: index 70 wins
+    idx, dist = nearest(*pack(test), *pack(train), 3)
+    full = dtw_pairwise_distance([x.T.copy() for x in test], [x.T.copy() for x in train])
+    np.testing.assert_allclose(dist, full.min(axis=1), rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(idx, full.argmin(axis=1))
+    assert idx[3] == 70 and dist[3] == 0.0
+    # one pair: exact under a loose bound; above a tight one, exact or abandoned (inf)
+    x, y = test[0], train[0]
+    d = dtw_distance(x.T.copy(), y.T.copy())
+    xt, yt = np.ascontiguousarray(x.T), np.ascontiguousarray(y.T)
+    assert dtw_bounded(xt, yt, np.inf) == pytest.approx(d, rel=1e-12)
+    assert dtw_bounded(xt, yt, d * 1.0001) == pytest.approx(d, rel=1e-12)
+    assert dtw_bounded(xt, yt, d * 0.5) in (np.inf, pytest.approx(d, rel=1e-12))
+    first = float(((x[0] - y[0]) ** 2).sum())  # every path starts with this step
+    assert dtw_bounded(xt, yt, first * 0.5) == np.inf  # abandoned after the first row
+
+
+def test_dtw_knn_refuses_nan_channels_and_an_unsupported_window():
+    rng = np.random.default_rng(0)
+    train = SeriesSet(_ragged(rng, 6, 2, 5, 9), np.arange(6) % 2, ["a", "b"], "toy train")
+    knn = DTWKNN().fit(train)
+    # a SeriesSet refuses NaN; the search itself marks a NaN query as matched to nothing
+    from src.models.dtw import nearest, pack
+
+    bad = [s.copy() for s in train.series]
+    bad[4][2, 1] = np.nan
+    idx, dist = nearest(*pack(bad), *knn.train_, 2)
+    assert idx[4] == -1 and dist[4] == np.inf and (idx[[0, 1, 2, 3, 5]] >= 0).all()
+    with pytest.raises(DataError, match="series of 3 channels, the train series have 2"):
+        knn.predict(SeriesSet(_ragged(rng, 2, 3, 5, 9), None, ["a", "b"], "toy 3ch"))
+    with pytest.raises(ValueError, match="engine=aeon for a band"):
+        DTWKNN(window=0.1)
+    assert DTWKNN(window=0.1, engine="aeon").fit(train).predict(train).tolist() == \
+        train.labels.tolist()

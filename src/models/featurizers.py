@@ -98,27 +98,46 @@ class MiniRocketFeatures:
 
 
 class DTWKNN:
-    """aeon's 1-nearest-neighbour classifier under DTW, unequal
-    lengths as they are. window: Sakoe-Chiba band as a fraction of the length (None: full).
-    Deterministic: no seed."""
+    """1-nearest-neighbour classifier under DTW, unequal lengths as they are.
 
-    def __init__(self, window: float | None = None, n_jobs: int = 1):
+    window: Sakoe-Chiba band as a fraction of the length (None: full DTW). engine: "numba"
+    (full DTW only: src.models.dtw's exact pruned search, 8x faster than aeon on BorealTC's
+    shape, the same neighbour; ties go to the lowest train index) or "aeon" (aeon's
+    KNeighborsTimeSeriesClassifier, any window). Deterministic: no seed."""
+
+    ENGINES = ("numba", "aeon")
+
+    def __init__(self, window: float | None = None, n_jobs: int = 1, engine: str = "numba"):
+        if engine not in self.ENGINES:
+            raise ValueError(f"model.featurizer.engine={engine!r}: expected one of "
+                             f"{', '.join(self.ENGINES)}")
+        if engine == "numba" and window is not None:
+            raise ValueError(f"model.featurizer.window={window}: the numba engine computes "
+                             "full DTW only; use model.featurizer.engine=aeon for a band")
         self.window = window
         self.n_jobs = n_jobs
+        self.engine = engine
 
     def clone(self) -> DTWKNN:
         """An unfitted copy with the same parameters."""
-        return DTWKNN(window=self.window, n_jobs=self.n_jobs)
+        return DTWKNN(window=self.window, n_jobs=self.n_jobs, engine=self.engine)
 
     @staticmethod
     def _aeon(series: list[np.ndarray]) -> list[np.ndarray]:
         return [np.ascontiguousarray(x.T, dtype=np.float64) for x in series]  # (C, T_i) each
 
     def fit(self, train: SeriesSet) -> DTWKNN:
-        from aeon.classification.distance_based import KNeighborsTimeSeriesClassifier
-
         if train.labels is None:
             raise DataError(f"{train.source}: DTWKNN needs labelled train series")
+        if self.engine == "numba":
+            from src.models.dtw import pack
+
+            self.train_ = pack(train.series)
+            self.labels_ = np.asarray(train.labels, dtype=np.int64)
+            self.n_channels_ = train.series[0].shape[1]
+            return self
+        from aeon.classification.distance_based import KNeighborsTimeSeriesClassifier
+
         params = {} if self.window is None else {"window": float(self.window)}
         self.knn_ = KNeighborsTimeSeriesClassifier(distance="dtw", distance_params=params,
                                                    n_neighbors=1, n_jobs=self.n_jobs)
@@ -127,7 +146,35 @@ class DTWKNN:
             self.knn_.fit(self._aeon(train.series), train.labels)
         return self
 
+    def nearest(self, s: SeriesSet, chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
+        """numba engine: (index of each series' nearest train series (N,), its DTW distance
+        (N,)), `chunk` series per step of a progress bar."""
+        from tqdm.auto import tqdm
+
+        from src.models.dtw import nearest, pack
+
+        idx, dist = [], []
+        steps = range(0, len(s.series), chunk)
+        for i in tqdm(steps, desc="DTW-1NN", unit="chunk", disable=len(steps) < 4,
+                      mininterval=10):
+            part = s.series[i:i + chunk]
+            if part and part[0].shape[1] != self.n_channels_:
+                raise DataError(f"{s.source}: series of {part[0].shape[1]} channels, the "
+                                f"train series have {self.n_channels_}")
+            a, d = nearest(*pack(part), *self.train_, self.n_channels_)
+            idx.append(a)
+            dist.append(d)
+        idx_all = np.concatenate(idx) if idx else np.empty(0, dtype=np.int64)
+        bad = np.flatnonzero(idx_all < 0)
+        if bad.size:
+            raise DataError(f"{s.source}: series {bad[:5].tolist()} have no finite DTW "
+                            "distance to any train series (NaN or inf values)")
+        return idx_all, (np.concatenate(dist) if dist else np.empty(0))
+
     def predict(self, s: SeriesSet) -> np.ndarray:
+        """(N,) int64 labels of the nearest train series."""
+        if self.engine == "numba":
+            return self.labels_[self.nearest(s)[0]]
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*unsafe cast.*")
             return np.asarray(self.knn_.predict(self._aeon(s.series)), dtype=np.int64)
