@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.build import build_callbacks, build_datamodule, build_system, fit, seed_run
 from src.callbacks.checkpoint import PeriodicCheckpoint, save_atomic
+from src.callbacks.clusterability import Clusterability
 from src.callbacks.contracts import ScoresTraining
 from src.checks import check_config, check_data, resume_overrides
 from src.data.datamodule import SeriesDataModule
@@ -164,6 +165,10 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     # The checkpoint callback first: its on_train_end save precedes the final scoring.
     callbacks = {"checkpoint": PeriodicCheckpoint(ckpt, cfg.checkpoint.every_n_steps)}
     callbacks.update(build_callbacks(cfg))
+    if cfg.eval.after_train:  # the evaluation scores the train representations' cluster/*
+        for c in callbacks.values():
+            if isinstance(c, Clusterability):
+                c.at_end = False
     callbacks["timer"] = Timer(verbose=False)
     # logger=... (src.loggers), config as hparams; resume=true continues the tracker runs
     loggers = build_loggers(cfg, run_dir, resume=bool(cfg.resume))

@@ -125,3 +125,35 @@ def test_precision_flags_train_with_finite_loss(precision):
     assert len(losses) == 6 and all(math.isfinite(v) for v in losses)
     expected = torch.float64 if precision == "64-true" else torch.float32
     assert next(system.encoder.parameters()).dtype == expected
+
+
+def test_train_set_clusterability_is_fitted_once_and_is_the_callbacks(tmp_path, monkeypatch):
+    """With eval.after_train the evaluation scores the train representations (cluster/*), so
+    the callback skips its end-of-training scoring: one GMM fit on the train set, not two
+    (24 min of a BorealTC L = 512 run). The numbers are the callback's own."""
+    import src.callbacks.clusterability as cb_mod
+    import src.evaluation.cluster as cluster_mod
+
+    calls: list[str] = []
+    real = cluster_mod.clusterability
+
+    def counted(where):
+        def f(*args, **kwargs):
+            calls.append(where)
+            return real(*args, **kwargs)
+        return f
+
+    monkeypatch.setattr(cb_mod, "clusterability", counted("callback"))
+    monkeypatch.setattr(cluster_mod, "clusterability", counted("evaluation"))
+    common = ["dataset=basicmotions", "trainer.max_steps=10", "threads=1", "eval.plots=false"]
+    res = train_cli(*common, f"hydra.run.dir={tmp_path / 'a'}")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert calls == ["evaluation", "evaluation"]  # train and test, nothing at train end
+    after = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    calls.clear()
+    res = train_cli(*common, "eval.after_train=false", f"hydra.run.dir={tmp_path / 'b'}")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert calls == ["callback"]
+    alone = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    for key in ("cluster/nmi", "cluster/silhouette", "cluster/dbi"):
+        assert after[key] == pytest.approx(alone[key], rel=1e-6), key

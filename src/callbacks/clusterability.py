@@ -19,11 +19,14 @@ class Clusterability(L.Callback):
     not be computed (src.evaluation.cluster); `seconds` the time spent scoring (kept out of
     the reported training time, and saved in checkpoints so a resumed run counts it too).
     Under DDP the train set is encoded by all ranks together and scored on rank 0.
+    at_end: False skips the end-of-training scoring (src.train does so when eval.after_train
+    scores the same representations again: one GMM fit on the train set, not two).
     """
 
-    def __init__(self, every_n_epochs: int, seed: int):
+    def __init__(self, every_n_epochs: int, seed: int, at_end: bool = True):
         self.every_n_epochs = every_n_epochs
         self.seed = seed
+        self.at_end = at_end
         self.final: dict[str, float] = {}
         self.skipped: dict[str, str] = {}
         self.seconds = 0.0
@@ -58,4 +61,5 @@ class Clusterability(L.Callback):
             self.score(trainer, pl_module)
 
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self.final, self.skipped = self.score(trainer, pl_module)
+        if self.at_end:
+            self.final, self.skipped = self.score(trainer, pl_module)
