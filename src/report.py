@@ -565,6 +565,11 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
     folder = Path(folder)
     pooled = tuple(over or ())
     runs, source, problems = select(folder, where)
+    unused = [k for k in pooled if not any(records.override_key(o) == k
+                                           for r in runs for o in r.overrides)]
+    if unused:
+        raise SystemExit(f"error: --over {' '.join(unused)}: none of the {len(runs)} runs "
+                         f"under {folder} sets that override, so nothing would be pooled")
     rows = group(runs, folder, pooled)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)

@@ -308,3 +308,6 @@ def test_over_pools_the_folds_of_a_kfold_protocol_into_one_row(campaign, tmp_pat
     (folder / "runs.jsonl").write_text("\n".join([*lines, lines[3]]) + "\n")  # fold 3 twice
     report(folder, metrics=["classify/acc"], over=["dataset.fold"])
     assert "holds seed 0 dataset.fold=3 more than once" in (folder / "report.md").read_text()
+    # a key that no run sets (a typo) is an error, not a table that silently pools nothing
+    with pytest.raises(SystemExit, match=r"--over dataset.folds: none of the 7 runs"):
+        report(folder, metrics=["classify/acc"], over=["dataset.folds"])
