@@ -205,7 +205,13 @@ def _seedless(run: Run, folder: Path, over: tuple[str, ...] = ()) -> tuple[str, 
 
 def group(runs: list[Run], folder: str | Path, over: tuple[str, ...] = ()) -> list[Row]:
     """One Row per configuration, in the sweep's job order; labels name what differs.
-    over: override keys pooled like seeds (e.g. dataset.fold: one row over the folds)."""
+    over: override keys pooled like seeds (e.g. dataset.fold: one row over the folds); a key
+    that no run sets is an error (a typo would pool nothing, silently)."""
+    unused = [k for k in over if not any(records.override_key(o) == k
+                                         for r in runs for o in r.overrides)]
+    if unused:
+        raise SystemExit(f"error: --over {' '.join(unused)}: none of the {len(runs)} runs "
+                         f"under {folder} sets that override, so nothing would be pooled")
     rows: dict[tuple[str, ...], Row] = {}
     for run in runs:
         key = _seedless(run, Path(folder), over)
@@ -565,11 +571,6 @@ def report(folder: str | Path, paper: bool = False, metrics: list[str] | None = 
     folder = Path(folder)
     pooled = tuple(over or ())
     runs, source, problems = select(folder, where)
-    unused = [k for k in pooled if not any(records.override_key(o) == k
-                                           for r in runs for o in r.overrides)]
-    if unused:
-        raise SystemExit(f"error: --over {' '.join(unused)}: none of the {len(runs)} runs "
-                         f"under {folder} sets that override, so nothing would be pooled")
     rows = group(runs, folder, pooled)
     columns = select_metrics(runs, metrics)
     stats = summary(rows, columns)

@@ -5,5 +5,5 @@ kind: predictor        # fitted in one pass, predict() gives labels: classificat
 featurizer:
   _target_: src.models.featurizers.DTWKNN
   window: null                   # Sakoe-Chiba band as a fraction of the length; null = full DTW
-  engine: numba                  # numba: exact pruned full-DTW search (src/models/dtw.py, 8x faster, same neighbour); aeon: aeon's classifier (needed for a window)
+  engine: numba                  # numba: exact pruned full-DTW search (src/models/dtw.py, 15x faster on BorealTC, same neighbour); aeon: aeon's classifier (needed for a window)
   n_jobs: 1

@@ -30,20 +30,22 @@ KERNELS = ("precomputed", "libsvm")
 KERNEL = "precomputed"
 
 
-def sq_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def sq_distances(a: np.ndarray, b: np.ndarray, centred: bool = False) -> np.ndarray:
     """Squared Euclidean distances (len(a), len(b)) of a (M, L) and b (N, L) by BLAS, as
     |a|^2 + |b|^2 - 2 a.b (libsvm's form) after shifting both by b's column means (distances
-    do not change; features far from 0 do not cancel), clipped at 0 against rounding."""
-    shift = b.mean(axis=0)
-    a, b = a - shift, b - shift
+    do not change; features far from 0 do not cancel), clipped at 0 against rounding.
+    centred: a and b are shifted already (no copies made)."""
+    if not centred:
+        shift = b.mean(axis=0)
+        a, b = a - shift, b - shift
     d2 = np.einsum("ij,ij->i", a, a)[:, None] + np.einsum("ij,ij->i", b, b)[None, :]
     d2 -= 2.0 * (a @ b.T)
     return np.maximum(d2, 0.0, out=d2)
 
 
-def rbf(d2: np.ndarray, gamma: float) -> np.ndarray:
-    """exp(-gamma * d2) in a new array (one temporary of d2's size, not two)."""
-    k = d2 * -gamma
+def rbf(d2: np.ndarray, gamma: float, in_place: bool = False) -> np.ndarray:
+    """exp(-gamma * d2): in a new array (one temporary of d2's size, not two), or in d2."""
+    k = np.multiply(d2, -gamma, out=d2 if in_place else None)
     return np.exp(k, out=k)
 
 
@@ -58,7 +60,8 @@ class PrecomputedRBFSVC(ClassifierMixin, BaseEstimator):
 
     fit(z (N, L), y (N,), d2=None): d2 (N, N), the squared distances of z if already known.
     predict(z (M, L)) -> (M,). Attributes as SVC's where the protocol reads them: C,
-    max_iter, n_iter_, shape_fit_ (N, L), plus gamma_ and svc_ (the precomputed SVC)."""
+    max_iter, n_iter_, shape_fit_ (N, L), plus gamma_, svc_ (the precomputed SVC), shift_
+    (L,) the fit data's column means and z_fit_ (N, L) the fit data minus them."""
 
     def __init__(self, C: float = np.inf, max_iter: int = MAX_ITER):
         self.C = C
@@ -67,8 +70,10 @@ class PrecomputedRBFSVC(ClassifierMixin, BaseEstimator):
     def fit(self, z: np.ndarray, y: np.ndarray, d2: np.ndarray | None = None
             ) -> PrecomputedRBFSVC:
         z = np.asarray(z, dtype=np.float64)
-        self.z_fit_, self.gamma_, self.shape_fit_ = z, scale_gamma(z), z.shape
-        d2 = sq_distances(z, z) if d2 is None else d2
+        self.gamma_, self.shape_fit_ = scale_gamma(z), z.shape
+        self.shift_ = z.mean(axis=0)
+        self.z_fit_ = z - self.shift_  # centred once: predict's chunks reuse it
+        d2 = sq_distances(self.z_fit_, self.z_fit_, centred=True) if d2 is None else d2
         self.svc_ = SVC(C=self.C, kernel="precomputed", max_iter=self.max_iter)
         self.svc_.fit(rbf(d2, self.gamma_), y)
         self.classes_, self.n_iter_ = self.svc_.classes_, self.svc_.n_iter_
@@ -76,7 +81,8 @@ class PrecomputedRBFSVC(ClassifierMixin, BaseEstimator):
 
     def kernel(self, z: np.ndarray) -> np.ndarray:
         """(M, N) RBF kernel values between z (M, L) and the fit data."""
-        return rbf(sq_distances(np.asarray(z, dtype=np.float64), self.z_fit_), self.gamma_)
+        a = np.asarray(z, dtype=np.float64) - self.shift_
+        return rbf(sq_distances(a, self.z_fit_, centred=True), self.gamma_, in_place=True)
 
     def predict(self, z: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """Labels (M,), kernels formed `chunk` rows at a time (memory: chunk x N floats)."""
@@ -94,7 +100,8 @@ def _svc(C: float = np.inf, max_iter: int = MAX_ITER, kernel: str = KERNEL
     return SVC(C=C, kernel="rbf", gamma="scale", max_iter=max_iter)
 
 
-def _fit(svm, z: np.ndarray, y: np.ndarray, **fit_args):
+def _fit(svm: SVC | PrecomputedRBFSVC, z: np.ndarray, y: np.ndarray, **fit_args
+         ) -> tuple[SVC | PrecomputedRBFSVC, bool]:
     """Fit quietly; return (svm, converged): libsvm stopped before max_iter."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -121,10 +128,8 @@ def _precomputed_scores(z, y, folds, d2, max_iter: int, n_jobs: int
     out: dict[tuple[int, int], tuple[float, bool]] = {}
     for j, (fit_idx, score_idx) in enumerate(folds):
         gamma = scale_gamma(z[fit_idx])
-        k_fit = d2[np.ix_(fit_idx, fit_idx)]
-        k_fit *= -gamma
-        np.exp(k_fit, out=k_fit)
-        k_score = rbf(d2[np.ix_(score_idx, fit_idx)], gamma)
+        k_fit = rbf(d2[np.ix_(fit_idx, fit_idx)], gamma, in_place=True)  # copies of d2's
+        k_score = rbf(d2[np.ix_(score_idx, fit_idx)], gamma, in_place=True)
         res = Parallel(n_jobs=n_jobs, prefer="threads")(
             delayed(_kernel_score)(c, max_iter, k_fit, y[fit_idx], k_score, y[score_idx])
             for c in C_GRID)

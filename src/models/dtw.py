@@ -3,7 +3,8 @@ reference row.
 
 The same distance as aeon's `dtw_distance` (window None): the cumulative squared Euclidean
 cost of the best warping path, channels summed per step, unequal lengths as they are. Two
-exact shortcuts make the search 10-50x faster than aeon's classifier, without changing which
+exact shortcuts make the search faster than aeon's classifier (15x on BorealTC's
+windows, 38x on JapaneseVowels; docs/performance.md), without changing which
 neighbour wins (ties: the lowest train index, as a stable sort would):
 
 - candidates are visited in order of a cheap proxy (the Euclidean distance when the lengths

@@ -101,8 +101,8 @@ class DTWKNN:
     """1-nearest-neighbour classifier under DTW, unequal lengths as they are.
 
     window: Sakoe-Chiba band as a fraction of the length (None: full DTW). engine: "numba"
-    (full DTW only: src.models.dtw's exact pruned search, 8x faster than aeon on BorealTC's
-    shape, the same neighbour; ties go to the lowest train index) or "aeon" (aeon's
+    (full DTW only: src.models.dtw's exact pruned search, 15x faster than aeon on BorealTC,
+    the same neighbour; ties go to the lowest train index) or "aeon" (aeon's
     KNeighborsTimeSeriesClassifier, any window). Deterministic: no seed."""
 
     ENGINES = ("numba", "aeon")
