@@ -11,11 +11,12 @@ defaults:
   - _self_
   - experiment: null
   - hparams_search: null  # hparams_search=<method>: Optuna search (conf/hparams_search/)
+  - debug: null           # debug=tiny: the smallest run (conf/debug/tiny.yaml), for tests
 
 seed: 0
 # torch intra-op threads; null: the cores not used by other processes when training starts
 # (at most torch's default, one per physical core; a resume keeps the run's first count):
-# src/threads.py, docs/performance.md "Threads on a busy machine".
+# src/machine/threads.py, docs/performance.md "Threads on a busy machine".
 threads: null
 
 # A validation split carved from train (src/data/val_split.py): the fraction of each class
@@ -25,7 +26,7 @@ dataset:
   val_fraction: null
   val_seed: 0
 
-# Hyperparameter search (src/search.py; docs/experiments.md): hparams_search=<method> sets
+# Hyperparameter search (src/experiments/search.py; docs/experiments.md): hparams_search=<method> sets
 # search=true; the objective is a metrics.json key scored on the validation split.
 hparams:
   search: false
@@ -37,10 +38,10 @@ hparams:
 resume: false
 
 # A multirun job refuses to start when src/ or conf/ changed since its sweep began
-# (src.sweep.check_source; docs/experiments.md, Resume).
+# (src.experiments.sweep.check_source; docs/experiments.md, Resume).
 sweep_source_check: true
 
-# Run records (src.records; docs/experiments.md, "Run records and campaigns"): with
+# Run records (src.experiments.records; docs/experiments.md, "Run records and campaigns"): with
 # results=<campaign>, a job whose record is in <results_root>/<campaign>/runs.jsonl (same
 # overrides, seed, src/ + conf/ hash and library versions) is skipped, and a finished job
 # appends its record there. results_root: null = $TSREP_RESULTS_ROOT, else <repo>/results.
@@ -57,6 +58,10 @@ eval:
   svm_max_iter: null  # libsvm iterations per fit; null = 10^6 (src.evaluation.classify.MAX_ITER); the reference: 10000000
   svm_kernel: null    # null = precomputed: the RBF kernel matrix formed once by BLAS (same SVM, 10-100x faster on wide features); libsvm: libsvm forms each value, as the reference (src.evaluation.classify.KERNELS)
   plots: true         # t-SNE / ROC / confusion-matrix figures (false: metrics only, faster sweeps)
+  # metrics of one's own: {prefix: {_target_: module.fn, _partial_: true, ...}}, fn(z_train,
+  # y_train, z_test, y_test, class_names) -> {name: number}, recorded as <prefix>/<name>
+  # (src/evaluation/extra_metrics.py; docs/architecture.md, "A new metric")
+  metrics: {}
 
 # A fresh run refuses a run folder that already holds a run (resume=true continues it);
 # overwrite=true deletes that run's artefacts and trains anew.

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from src.threads import set_wait_policy
+from src.machine.threads import set_wait_policy
 
 # OpenMP workers that sleep between parallel regions, not spin (read when torch loads
 # libgomp, so before any torch import; a user's OMP_WAIT_POLICY / GOMP_SPINCOUNT is kept):
 # with another process on a core, spinning workers made 2-thread training 70x slower
-# (src/threads.py, docs/performance.md "Threads on a busy machine").
+# (src/machine/threads.py, docs/performance.md "Threads on a busy machine").
 set_wait_policy()
 
 

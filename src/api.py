@@ -25,11 +25,11 @@ from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, Transfo
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
-from src.checks import RANGES, ConfigError, check_crops, check_sampler
 from src.data.series import SeriesSet, Splits, strip_trailing_nan
 from src.data.standardise import standardise, to_float32
+from src.io.paths import CONF
 from src.models.bank import BANK_MODES
-from src.run_dir import CONF
+from src.run.config_checks import RANGES, ConfigError, check_crops, check_sampler
 
 SAVE_FORMAT = "tsrep-api/1"
 
@@ -59,7 +59,7 @@ PARAMS: dict[str, str] = {
 _ABSENT = object()
 
 # The arguments that are not numbers; every numeric one is checked against the range of the
-# config key it sets (src/checks.py RANGES, the one place for those limits).
+# config key it sets (src/run/config_checks.py RANGES, the one place for those limits).
 TYPES: dict[str, type] = {"nn_enabled": bool, "standardise": bool, "bank_mode": str,
                           "accelerator": str}
 CHOICES = {"bank_mode": BANK_MODES}
@@ -207,7 +207,7 @@ def _build_encoder(model_config: dict[str, Any], n_channels: int,
     names (builtins.open, shutil.copyfile, ...)."""
     from hydra.utils import instantiate
 
-    from src.runs import CheckpointError
+    from src.run.load import CheckpointError
 
     bad = [t for t in _targets(model_config.get("encoder"))
            if not (isinstance(t, str) and t.startswith(ENCODER_PACKAGE))]
@@ -216,7 +216,7 @@ def _build_encoder(model_config: dict[str, Any], n_channels: int,
                               f"classes of {ENCODER_PACKAGE.rstrip('.')} are built: refused")
     encoder = instantiate(model_config["encoder"])(in_channels=n_channels)
     if state is not None:
-        from src.runs import encoder_mismatch
+        from src.run.load import encoder_mismatch
 
         problem = encoder_mismatch(model_config["encoder"], n_channels, state)
         if problem:
@@ -319,7 +319,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         """Train the encoder on the series of X (y is ignored: self-supervised)."""
         from lightning.pytorch.callbacks import LearningRateMonitor
 
-        from src.build import (
+        from src.callbacks.clusterability import Clusterability
+        from src.run.build import (
             build_callbacks,
             build_datamodule,
             build_sampler,
@@ -327,7 +328,6 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
             fit,
             seed_run,
         )
-        from src.callbacks.clusterability import Clusterability
 
         cfg = self.config()
         sampler = build_sampler(cfg)
@@ -342,7 +342,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
             dm = build_datamodule(cfg, loader=partial(Splits, train, train))
             try:
                 system = build_system(cfg, dm)
-            except ConfigError as e:  # a value no check above foresaw (src.build._built)
+            except ConfigError as e:  # a value no check above foresaw (src.run.build._built)
                 raise ValueError(f"TSRep: cannot build model={cfg.model.name}: {e}") from None
             # Scoring needs labels and a run folder, the lr monitor a logger: both are left out.
             callbacks = build_callbacks(cfg, skip=(Clusterability, LearningRateMonitor))
@@ -362,7 +362,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         """Representations of X (as in fit, or a SeriesSet): (N, L) float32, or with
         per_timestep a list of N (T_i, L) arrays (for TS-Rep's causal encoder, step t
         represents the series cut at t)."""
-        from src.represent import encode_series
+        from src.models.represent import encode_series
 
         check_is_fitted(self)
         s = X if isinstance(X, SeriesSet) else as_series_set(X, "X")
@@ -452,7 +452,7 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     @classmethod
     def load(cls, path: str | Path) -> TSRep:
         """A fitted TSRep from a file written by save()."""
-        from src.runs import CheckpointError, read_checkpoint
+        from src.run.load import CheckpointError, read_checkpoint
 
         state = read_checkpoint(path)
         if state.get("format") != SAVE_FORMAT:
@@ -471,8 +471,8 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
         standardisation statistics saved in the checkpoint, and as `overrides` the run's
         command-line overrides (so fit() retrains with the run's settings). The training data
         is not read."""
-        from src.run_dir import CHECKPOINT
-        from src.runs import load_encoder, load_overrides
+        from src.run.layout import CHECKPOINT
+        from src.run.load import load_encoder, load_overrides
 
         trained = load_encoder(run_dir, checkpoint or CHECKPOINT)
         model = cls(overrides=tuple(load_overrides(run_dir)))

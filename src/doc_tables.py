@@ -7,8 +7,8 @@ it (blank lines between are allowed; the comment does not render):
     <!-- table: python -m src.report results/methods --where dataset=basicmotions -->
     | configuration | dataset | runs | ... |
 
-The command is parsed with src.report's own command line (paths relative to the repository
-root) and its table is rebuilt from the records alone, exactly as `src.report` writes it into
+The command is parsed with src.experiments.report's own command line (paths relative to the repository
+root) and its table is rebuilt from the records alone, exactly as `src.experiments.report` writes it into
 report.md. Every pasted line must equal the rebuilt one. A report table (a header starting
 `| configuration | dataset | runs |`) without a marker is an error too, so no table escapes the
 check. `--write` replaces each marked table by the rebuilt one (after a campaign adds runs).
@@ -24,7 +24,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from src import report
+from src.experiments import report
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_FILES = ("README.md", "docs/results.md")

@@ -40,11 +40,12 @@ import torch
 from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
-from src.cli import exit_on_help
 from src.data.series import DataError, SeriesSet
-from src.io import check_output_path
+from src.io.commands import exit_on_help, python
+from src.io.paths import CONF
 from src.models.contracts import PerStepEncoder
-from src.run_dir import CHECKPOINT, CONF
+from src.run.layout import CHECKPOINT
+from src.run.outputs import check_output_path
 
 OUTPUT_SUFFIXES = (".npy", ".parquet")
 ARGS: dict[str, Any] = {"run_dir": None, "input": None, "output": None, "per_timestep": False,
@@ -56,8 +57,8 @@ DEFAULTED = ("time_column", "data_key")  # defaults from the dataset configs
 
 def _files(folder: Path) -> list[Path]:
     """The CSV/Parquet files under `folder` as dataset=folder finds them (links followed,
-    sorted by path; src.data.custom.data_files)."""
-    from src.data.custom import data_files
+    sorted by path; src.data.series_files.data_files)."""
+    from src.data.series_files import data_files
 
     return data_files(folder)
 
@@ -68,7 +69,7 @@ def read_input(path: str | Path, n_channels: int, time_column: str | None = None
                subset: bool = False, header: bool = True) -> SeriesSet:
     """The series of a CSV/Parquet folder or file, or of an .npz file, unlabelled.
 
-    Reads with src.data.custom's readers (Table, read_npz): float64 from CSV/Parquet,
+    Reads with src.data.series_files's readers (Table, read_npz): float64 from CSV/Parquet,
     .npz as stored, so that TSRep.encode standardises in float64. Every series must have
     `n_channels` channels, else DataError naming the file.
 
@@ -81,8 +82,8 @@ def read_input(path: str | Path, n_channels: int, time_column: str | None = None
     column a channel), files for a run without names (with a warning), and .npz arrays,
     which have no names (with a warning when the run has names).
     """
-    from src.data.custom import SUFFIXES
     from src.data.published import read_npz
+    from src.data.series_files import SUFFIXES
 
     path = Path(path).expanduser()
     if not path.exists():
@@ -131,7 +132,7 @@ def _read_file(f: Path, time_column: str | None, columns: list[str] | None,
                run_channels: list[str] | None, subset: bool, header: bool,
                warned: set[str]) -> tuple[np.ndarray, list[str]]:
     """(T, C) values and channel names of one file, selected as read_input says."""
-    from src.data.custom import Table
+    from src.data.series_files import Table
 
     table = Table(f, header=header)
     if not header:
@@ -156,15 +157,15 @@ def run_channels(run_dir: str | Path, cfg: Any, checkpoint: str) -> list[str] | 
     channel_names); for a dataset=folder run that predates them, dataset.loader.columns or
     the header of its first training file when the folder is still there; None when its
     data had no names (.npz arrays, the published and bundled datasets)."""
-    from src.data.custom import folder_channels
-    from src.runs import read_run_checkpoint
+    from src.data.series_files import folder_channels
+    from src.run.load import read_run_checkpoint
 
     names = read_run_checkpoint(run_dir, checkpoint).get("SeriesDataModule", {}).get(
         "channel_names")
     if names is not None:
         return [str(n) for n in names]
     loader = cfg.dataset.get("loader") or {}
-    if loader.get("_target_") != "src.data.custom.load_folder":
+    if loader.get("_target_") != "src.data.series_files.load_folder":
         return None
     try:
         return folder_channels(loader.get("root"), loader.get("labels", "folders"),
@@ -235,7 +236,7 @@ def parse_args(argv: list[str]) -> dict[str, Any]:
     args = {**ARGS, **given}
     missing = [k for k in ("run_dir", "input", "output") if args[k] is None]
     if missing:
-        raise DataError(f"missing {', '.join(f'{k}=...' for k in missing)}\nusage: python -m "
+        raise DataError(f"missing {', '.join(f'{k}=...' for k in missing)}\nusage: {python()} -m "
                         "src.encode run_dir=<run> input=<file or folder> output=<out.npy|parquet>")
     check_output(Path(str(args["output"])).expanduser())
     bs = args["batch_size"]
@@ -268,7 +269,7 @@ def check_output(path: Path) -> None:
 def encode_run(args: dict[str, Any]) -> dict[str, Any]:
     """Encode args["input"] with the run args["run_dir"] into args["output"]; returns figures."""
     from src.api import TSRep
-    from src.runs import load_config
+    from src.run.load import load_config
 
     if args["threads"]:
         torch.set_num_threads(int(args["threads"]))
@@ -300,7 +301,7 @@ def encode_run(args: dict[str, Any]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from src.runs import RunError
+    from src.run.load import RunError
 
     argv = sys.argv[1:] if argv is None else argv
     exit_on_help(argv, __doc__)

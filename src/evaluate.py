@@ -1,6 +1,6 @@
 """Score a run on the downstream tasks its dataset config enables: `python -m src.evaluate run_dir=<run>`.
 
-The command line over src.scoring, which encodes the run's train and test sets, runs
+The command line over src.run.scoring, which encodes the run's train and test sets, runs
 clusterability (train and test), anomaly detection and classification
 (src/evaluation/tasks.py), writes tsne.png / anomaly_roc.png / confusion_matrix.png into the
 run folder, and merges the metrics into <run>/metrics.json (atomically) and <run>/tb
@@ -16,11 +16,12 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from src.callbacks.progress import cli_logging
-from src.cli import exit_on_help
 from src.data.series import DataError
-from src.runs import RunError, load_config
-from src.scoring import evaluate_after_train, evaluate_run, merge_metrics, represent
+from src.io.commands import exit_on_help
+from src.io.console import cli_logging
+from src.run.load import RunError, load_config
+from src.run.loggers import log_final_scores
+from src.run.scoring import evaluate_after_train, evaluate_run, merge_metrics, represent
 
 __all__ = ["evaluate_after_train", "evaluate_run", "main", "merge_metrics", "represent"]
 
@@ -41,6 +42,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         cfg = OmegaConf.merge(load_config(run_dir), args)
         metrics = evaluate_run(run_dir, cfg=cfg)
+        log_final_scores(cfg, run_dir, metrics)
     except (DataError, RunError) as e:
         raise SystemExit(f"error: {e}") from None
     print(json.dumps(metrics, indent=2, sort_keys=True))

@@ -33,7 +33,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn.utils import parametrize
 
-from src.callbacks.progress import stage
+from src.io.console import stage
 from src.models.encoder import CausalCNNEncoder, CausalConv1d, masked_max_pool
 
 FORMATS = {".pt": "torchscript", ".onnx": "onnx"}
@@ -213,18 +213,18 @@ def main(argv: list[str] | None = None) -> None:
     from omegaconf import OmegaConf
 
     from src.api import TSRep
-    from src.callbacks.progress import cli_logging
-    from src.cli import exit_on_help
     from src.data.series import DataError
-    from src.io import check_output_path
-    from src.runs import RunError
+    from src.io.commands import exit_on_help, python
+    from src.io.console import cli_logging
+    from src.run.load import RunError
+    from src.run.outputs import check_output_path
 
     argv = sys.argv[1:] if argv is None else argv
     exit_on_help(argv, __doc__)
     args = OmegaConf.to_container(OmegaConf.from_dotlist(argv))
     unknown = sorted(set(args) - {"run_dir", "output", "checkpoint"})
     if unknown or "run_dir" not in args or "output" not in args:
-        raise SystemExit("usage: python -m src.export run_dir=<run> output=<encoder.pt | "
+        raise SystemExit(f"usage: {python()} -m src.export run_dir=<run> output=<encoder.pt | "
                          "encoder.onnx> [checkpoint=last.ckpt]"
                          + (f"\nerror: unknown keys {unknown}" if unknown else ""))
     out = Path(str(args["output"]))

@@ -18,27 +18,30 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
-from src import threads
-from src.build import build_callbacks, build_datamodule, build_system, fit, seed_run
 from src.callbacks.checkpoint import STOP_STATUS, PeriodicCheckpoint, RunStopped, save_atomic
 from src.callbacks.clusterability import Clusterability
 from src.callbacks.contracts import ScoresTraining
 from src.callbacks.progress import EarlySpeed
-from src.checks import check_config, check_data, resume_accepts, resume_overrides
 from src.data.datamodule import SeriesDataModule
 from src.data.packed import settle_store_settings
 from src.data.series import DataError
-from src.io import write_json_atomic
-from src.kinds import is_learned
-from src.loggers import build_loggers, log_final
-from src.records import code_version, record_job, skip_recorded
+from src.experiments.records import code_version, record_job, skip_recorded
+from src.experiments.search import SearchError, check_search, objective
+from src.experiments.sweep import SweepError, check_job_source, skip_finished
+from src.io.commands import python
+from src.io.files import write_json_atomic
+from src.io.paths import CONF
+from src.machine import threads
+from src.models.kinds import is_learned
 from src.run import lock as run_lock
-from src.run_dir import CONF, RunDir, summary_line
-from src.run_folder import check_fresh, check_resumable, clear_run
-from src.runs import RunError, read_checkpoint
-from src.scoring import evaluate_after_train, evaluate_run
-from src.search import SearchError, check_search, objective
-from src.sweep import SweepError, check_job_source, skip_finished
+from src.run.build import build_callbacks, build_datamodule, build_system, fit, seed_run
+from src.run.config_checks import check_config, check_data, resume_accepts, resume_overrides
+from src.run.guard import check_fresh, check_resumable, clear_run
+from src.run.layout import RunDir, summary_line
+from src.run.load import RunError, read_checkpoint
+from src.run.loggers import build_loggers, log_final
+from src.run.scoring import evaluate_after_train, evaluate_run
+from src.systems.memory_budget import check_memory
 
 
 def _base_metrics(cfg: DictConfig, dm: SeriesDataModule, steps: int, epochs: int,
@@ -61,7 +64,7 @@ def _fit_featurizer(cfg: DictConfig, dm: SeriesDataModule, run_dir: Path) -> dic
     write_json_atomic(RunDir(run_dir).metrics,
                       _base_metrics(cfg, dm, 0, 0, time.perf_counter() - start))
     metrics = evaluate_after_train(cfg, featurizer, dm.splits, run_dir)
-    log_final(build_loggers(cfg, run_dir), run_dir, metrics)  # the trackers (src.loggers)
+    log_final(build_loggers(cfg, run_dir), run_dir, metrics)  # the trackers (src.run.loggers)
     return metrics
 
 
@@ -71,15 +74,15 @@ ENV_PACKAGES = ("torch", "lightning", "numpy", "scikit-learn", "faiss-cpu", "aeo
 
 def environment() -> dict[str, Any]:
     """Python, platform, the installed versions of ENV_PACKAGES (None: not installed) and
-    `machine`: the CPU, its ISA flags, oneDNN / MKL versions, threads (src.hardware.cpu_info);
-    `code`: the commit and the src/ + conf/ hash (src.records.code_version).
+    `machine`: the CPU, its ISA flags, oneDNN / MKL versions, threads (src.machine.hardware.cpu_info);
+    `code`: the commit and the src/ + conf/ hash (src.experiments.records.code_version).
 
     A seed fixes a run only together with these (and the thread count): a float reduction
     order or a library default that changes between versions is another trajectory."""
     import platform
     from importlib import metadata
 
-    from src.hardware import cpu_info
+    from src.machine.hardware import cpu_info
 
     env: dict[str, Any] = {"python": platform.python_version(), "platform": platform.platform()}
     for name in ENV_PACKAGES:
@@ -88,7 +91,7 @@ def environment() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             env[name] = None
     env["machine"] = cpu_info()
-    env["code"] = code_version()  # commit and src/ + conf/ hash (src.records)
+    env["code"] = code_version()  # commit and src/ + conf/ hash (src.experiments.records)
     return env
 
 
@@ -131,7 +134,7 @@ def _run_config(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, dict[str, A
 
 
 def _thread_choice(cfg: DictConfig, run_dir: Path) -> threads.ThreadChoice:
-    """The torch threads of this run (src.threads.choose): `threads` as given; threads=null
+    """The torch threads of this run (src.machine.threads.choose): `threads` as given; threads=null
     on a fresh run: the cores free of other processes now; on `resume=true`: the count the
     run started with (environment.json), as a different count changes the float results
     and the resume would not end as the uninterrupted run (threads=<n> overrides)."""
@@ -194,7 +197,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """Train and score one run in run_dir; returns (and writes) its metrics.json object.
 
     `resume=true` continues the run in run_dir from checkpoints/last.ckpt and ends exactly as
-    an uninterrupted run with the same seed would. Every check (src.checks) is made before
+    an uninterrupted run with the same seed would. Every check (src.run.config_checks) is made before
     the first step; the checkpoint is written before the final scoring, so a metric that
     cannot be computed never costs the trained run.
     """
@@ -214,7 +217,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             raise RunError(f"resume=true, but {ckpt} does not exist: the run saved no checkpoint")
         read_checkpoint(ckpt)  # one line for a truncated, corrupt or unsafe file
     system = build_system(cfg, dm)
-    dm.check_memory(system)  # a step that cannot fit is refused before anything is written
+    check_memory(dm, system)  # a step that cannot fit is refused before anything is written
     _commit(cfg, run_dir, changes)
     for note in notes:
         print(note, flush=True)
@@ -231,7 +234,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     s = "" if thread_choice.n == 1 else "s"
     callbacks["speed"] = EarlySpeed(f"training on {thread_choice.n} thread{s} "
                                     f"({thread_choice.reason})")
-    # logger=... (src.loggers), config as hparams; resume=true continues the tracker runs
+    # logger=... (src.run.loggers), config as hparams; resume=true continues the tracker runs
     loggers = build_loggers(cfg, run_dir, resume=bool(cfg.resume))
     try:
         trainer = fit(cfg, system, dm, list(callbacks.values()), loggers or False, run_dir,
@@ -302,8 +305,8 @@ def _interrupted(run_dir: Path) -> str:
     files = RunDir(run_dir)
     if files.metrics.exists() and files.checkpoint.exists():
         return (f"stopped by SIGINT after training: the trained run is kept in {run_dir}; "
-                f"score it with: python -m src.evaluate run_dir={run_dir}")
-    kept = (f"; the checkpoint in {files.checkpoint} is kept: continue with python -m "
+                f"score it with: {python()} -m src.evaluate run_dir={run_dir}")
+    kept = (f"; the checkpoint in {files.checkpoint} is kept: continue with {python()} -m "
             f"src.train resume=true hydra.run.dir={run_dir}" if files.checkpoint.exists()
             else "")
     return f"stopped by SIGINT before training started{kept}"
@@ -312,12 +315,12 @@ def _interrupted(run_dir: Path) -> str:
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float | None:
     """One run or multirun job; in a search (hparams_search=<method>) returns the trial's
-    objective, the value the Optuna sweeper records (src.search), else None."""
+    objective, the value the Optuna sweeper records (src.experiments.search), else None."""
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         return _job(cfg, run_dir)
     finally:
-        run_lock.release(run_dir)  # taken by src.run_folder.RunFolderGuard or _job
+        run_lock.release(run_dir)  # taken by src.run.guard.RunFolderGuard or _job
 
 
 def _job(cfg: DictConfig, run_dir: Path) -> float | None:

@@ -225,7 +225,7 @@ def test_save_to_a_bad_path_is_one_clear_error_and_writes_nothing(tmp_path):
 
 
 def test_a_saved_model_config_of_another_size_names_the_sizes(tmp_path):
-    from src.runs import CheckpointError
+    from src.run.load import CheckpointError
 
     est = TSRep(**SMALL).fit(np.random.default_rng(0).normal(size=(6, 12, 2)))
     state = torch.load(est.save(tmp_path / "m.pt"), weights_only=True)

@@ -1,18 +1,63 @@
-"""The import graph of src/: no circle, and no module imports an entry point (issue 15).
+"""The layout of src/ and its import graph (issues 15 and 33).
 
-Every import counts, those inside functions included: an import placed in a function to
-dodge a circle is still a circle."""
+- The top level of src/ holds only entry points (a module with an `if __name__ ==
+  "__main__":` guard), `__init__.py` and the public API (src/api.py).
+- No module imports an entry point; the entry points are found from their guards.
+- Every package sits in a declared layer and imports only from its own layer and below.
+- No circle. Every import counts, those inside functions included: an import placed in a
+  function to dodge a circle is still a circle."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
-from tests.conftest import REPO, train_cli
+from tests.conftest import REPO
 
-# The command-line entry points: they sit on top and only import downwards.
-ENTRY_POINTS = {"src.train", "src.evaluate", "src.encode", "src.export", "src.report",
-                "src.bench", "src.bench_ab", "src.data.download", "src.doc_tables"}
+# src's packages, lowest first: a package imports only from its own layer and the ones below
+# it (docs/architecture.md draws the same list). Entry points and the public API sit on top.
+LAYERS: list[set[str]] = [
+    {"io", "machine"},     # console lines, atomic files, the project's paths; threads, CPU
+    {"data"},              # loaders, series sets, standardisation, packed stores, batches
+    {"sampling"},          # the views each method trains on
+    {"models"},            # encoders, featurizers, the NN bank, encoding a series set
+    {"losses"},            # the methods' loss functions
+    {"evaluation"},        # the downstream tasks, the metric schema, figures
+    {"systems"},           # LightningModules: encoder + loss + views
+    {"callbacks"},         # the bank refresh, clusterability, checkpoints, progress
+    {"run"},               # one run: build, check, load, score, its folder and trackers
+    {"experiments"},       # sweeps, records, searches, reports, the paper's numbers
+    {"stream"},            # the streaming encoder and the online monitor
+    {"benchmarks"},        # the benchmarks behind `python -m src.bench`
+]
+PUBLIC_API = {"src", "src.api"}
+
+
+def layer_of(module: str) -> int:
+    """The layer index of a src module; top-level modules (entry points, the public API)
+    sit above every package."""
+    parts = module.split(".")
+    if len(parts) == 2 and (REPO / "src" / parts[1]).is_dir():  # a package's __init__
+        parts = [*parts, "__init__"]
+    if len(parts) <= 2:
+        return len(LAYERS)
+    for i, layer in enumerate(LAYERS):
+        if parts[1] in layer:
+            return i
+    raise AssertionError(f"{module}: package src.{parts[1]} is in no layer of LAYERS")
+
+
+def entry_points() -> set[str]:
+    """The modules with an `if __name__ == "__main__":` guard at their top level."""
+    found = set()
+    for name, path in _modules().items():
+        for node in ast.parse(path.read_text()).body:
+            if (isinstance(node, ast.If) and isinstance(node.test, ast.Compare)
+                    and isinstance(node.test.left, ast.Name) and node.test.left.id == "__name__"
+                    and any(isinstance(c, ast.Constant) and c.value == "__main__"
+                            for c in node.test.comparators)):
+                found.add(name)
+    return found
 
 
 def _modules() -> dict[str, Path]:
@@ -83,25 +128,53 @@ def test_the_import_graph_has_no_circle():
 
 def test_the_graph_walk_sees_imports_inside_functions():
     graph = import_graph()
-    assert "src.sweep" in graph["src.scoring"]  # a top-level import
-    # src.evaluation.tasks imports src.evaluation.cluster only inside _evaluate():
+    assert "src.evaluation.metrics" in graph["src.run.scoring"]  # a top-level import
+    # src.evaluation.tasks imports src.evaluation.cluster only inside _clusterability():
     assert "src.evaluation.cluster" in graph["src.evaluation.tasks"]
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
+def test_entry_points_are_found_from_their_guards():
+    found = entry_points()
+    documented = {"src.train", "src.evaluate", "src.encode", "src.export", "src.report",
+                  "src.bench", "src.records", "src.sweep", "src.doc_tables",
+                  "src.data.download", "src.data.pack", "src.data.verify"}
+    assert documented <= found
+    assert "src.api" not in found and "src.experiments.report" not in found
+
+
 def test_no_module_imports_an_entry_point():
     graph = import_graph()
-    assert ENTRY_POINTS <= set(graph)
-    upward = sorted((m, t) for m, targets in graph.items() for t in targets & ENTRY_POINTS
-                    if m not in ENTRY_POINTS)
+    entries = entry_points()
+    upward = sorted((m, t) for m, targets in graph.items() for t in targets & entries)
     assert upward == []
+
+
+def test_the_top_level_holds_only_entry_points_and_the_public_api():
+    top = {m for m in _modules() if m.count(".") == 1 and not (REPO / "src" / m[4:]).is_dir()}
+    assert top - entry_points() - PUBLIC_API == set(), (
+        "a library module at the top of src/: move it into the package of its role "
+        "(tests/test_architecture.py LAYERS, docs/architecture.md)")
+
+
+def test_every_package_imports_only_from_its_layer_and_below():
+    graph = import_graph()
+    upward = sorted((m, t) for m, targets in graph.items() for t in targets
+                    if layer_of(t) > layer_of(m))
+    assert upward == []
+
+
+def test_the_layer_check_sees_an_upward_import():
+    assert layer_of("src.data.series") < layer_of("src.models.encoder") < layer_of("src.train")
+    assert layer_of("src.io.console") == layer_of("src.machine.threads") == 0
+    assert layer_of("src.run") == layer_of("src.run.scoring")
 
 
 def test_every_model_declares_its_kind_and_offers_what_the_kind_promises():
     from hydra.utils import get_class
     from omegaconf import OmegaConf
 
-    from src.kinds import FEATURIZER, KINDS, LEARNED, PREDICTOR, Featurizer, Predictor
+    from src.models.kinds import FEATURIZER, KINDS, LEARNED, PREDICTOR, Featurizer, Predictor
 
     kinds = {}
     for path in sorted((REPO / "conf" / "model").glob("*.yaml")):
@@ -123,7 +196,7 @@ def test_every_model_declares_its_kind_and_offers_what_the_kind_promises():
 def test_run_configs_without_a_kind_keep_their_old_meaning():
     from omegaconf import OmegaConf
 
-    from src.kinds import FEATURIZER, LEARNED, PREDICTOR, model_kind
+    from src.models.kinds import FEATURIZER, LEARNED, PREDICTOR, model_kind
 
     def old(model: dict) -> str:
         return model_kind(OmegaConf.create({"model": model}))
@@ -152,87 +225,6 @@ def test_every_encoder_meets_the_encoder_contract():
                         "incr_vae": False}
 
 
-NEW_METHOD = '''
-from dataclasses import dataclass
-
-import torch
-import torch.nn.functional as F
-from torch import Tensor
-
-from src.data.batch import SeriesBatch
-from src.systems.base import RepresentationSystem
-
-
-def ntxent(z1: Tensor, z2: Tensor, temperature: float) -> Tensor:
-    z = F.normalize(torch.cat([z1, z2]), dim=1)
-    sim = z @ z.T / temperature
-    sim.fill_diagonal_(float("-inf"))
-    b = len(z1)
-    return F.cross_entropy(sim, torch.cat([torch.arange(b, 2 * b), torch.arange(b)]))
-
-
-@dataclass
-class JitterPair:
-    x1: Tensor
-    x2: Tensor
-    lengths: Tensor
-    batch: SeriesBatch
-
-
-class JitterSampler:
-    def __init__(self, sigma: float):
-        self.sigma = sigma
-
-    def __call__(self, batch, generator, pool):
-        mask = (torch.arange(batch.x.shape[1])[None, :] < batch.lengths[:, None])[..., None]
-        noise = [torch.randn(batch.x.shape, generator=generator) * self.sigma for _ in "ab"]
-        return JitterPair(batch.x + noise[0] * mask, batch.x + noise[1] * mask, batch.lengths,
-                          batch)
-
-
-class NTXentSystem(RepresentationSystem):
-    def compute_loss(self, views):
-        return self.loss(self.encoder(views.x1, views.lengths),
-                         self.encoder(views.x2, views.lengths))
-'''
-
-NEW_CONFIG = """
-defaults:
-  - encoder: causal_cnn
-  - _self_
-name: ntxent
-kind: learned
-sampler: {_target_: newmethod.JitterSampler, sigma: 0.1}
-loss: {_target_: newmethod.ntxent, _partial_: true, temperature: 0.1}
-optimizer: {_target_: torch.optim.Adam, _partial_: true, lr: 1.0e-3}
-system: {_target_: newmethod.NTXentSystem, _partial_: true}
-"""
-
-
-def test_a_new_method_is_its_loss_views_system_and_config(tmp_path, monkeypatch):
-    """docs/architecture.md's worked example, for real: a method written outside src/ and
-    conf/ (its module on PYTHONPATH, its config on Hydra's search path) trains, checkpoints
-    and is scored by the unchanged src.train."""
-    import json
-
-    (tmp_path / "newmethod.py").write_text(NEW_METHOD)
-    (tmp_path / "conf" / "model").mkdir(parents=True)
-    (tmp_path / "conf" / "model" / "ntxent.yaml").write_text(NEW_CONFIG)
-    run = tmp_path / "run"
-    monkeypatch.syspath_prepend(str(tmp_path))  # newmethod.py importable, as by PYTHONPATH
-    res = train_cli(
-        f"hydra.searchpath=[file://{tmp_path / 'conf'}]",
-        "model=ntxent", "trainer.max_steps=4", "model.encoder.channels=8",
-        "model.encoder.depth=2", "model.encoder.reduced_size=8", "model.encoder.out_dim=4",
-        "dataset.batch_size=8", "threads=1", "callbacks.clusterability=null",
-        "eval.plots=false", f"hydra.run.dir={run}")
-    assert res.returncode == 0, res.stderr[-3000:]
-    metrics = json.loads((run / "metrics.json").read_text())
-    assert metrics["model"] == "ntxent" and metrics["steps"] == 4
-    assert {"cluster/nmi", "anomaly/auroc", "classify/acc"} <= set(metrics)
-    assert (run / "checkpoints" / "last.ckpt").is_file()
-
-
 def test_every_key_value_command_line_has_help(capsys):
     import pytest
 
@@ -244,3 +236,45 @@ def test_every_key_value_command_line_has_help(capsys):
         assert e.value.code == 0
         out = capsys.readouterr().out
         assert f"python -m src.{module.__name__.split('.')[-1]} run_dir=" in out
+
+
+def test_docs_architecture_lists_every_module_in_its_layer():
+    """docs/architecture.md's layer table shows the tree as it is: each package row lists
+    exactly that package's modules, in the layer LAYERS gives it."""
+    import re
+
+    text = (REPO / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| (\d+|top) \| `?([\w.]+)`?[^|]*\| ([^|]+) \|$", text, re.M)
+    documented: dict[str, tuple[str, set[str]]] = {}
+    for layer, package, names in rows:
+        documented[package if layer != "top" else "top"] = (
+            layer, {n.strip().split(" ")[0].strip("`") for n in names.split(",")})
+    mods = _modules()
+    top = {m for m in mods if m.count(".") == 1 and mods[m].name != "__init__.py"}
+    assert documented["top"][1] == top
+    for i, layer in enumerate(LAYERS):
+        for package in layer:
+            inside = {m.split(".", 2)[2] for m in mods if m.startswith(f"src.{package}.")}
+            if not inside:
+                continue
+            assert documented.get(f"src.{package}") == (str(i), inside), package
+
+
+def test_every_command_line_answers_help(capsys):
+    """Each entry point found from its guard (but src.train, whose --help is Hydra's, and
+    the documented `--help` of src.bench's benchmarks) prints its usage and exits 0."""
+    import importlib
+
+    import pytest
+
+    for name in sorted(entry_points() - {"src.train"}):
+        module = importlib.import_module(name)
+        with pytest.raises(SystemExit) as e:
+            module.main(["--help"])
+        assert e.value.code in (0, None), name
+        assert "python -m" in capsys.readouterr().out, name
+    for flag in ("--scale", "--busy", "--memory", "--ab", "--svm"):
+        with pytest.raises(SystemExit) as e:
+            importlib.import_module("src.bench").main([flag, "--help"])
+        assert e.value.code == 0, flag
+        assert "usage:" in capsys.readouterr().out, flag

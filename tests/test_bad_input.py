@@ -392,7 +392,7 @@ CASES: list[Case] = [
          ("dataset.eval.cv10",)),
     # ------------------------------------------------ src.encode
     Case("encode-missing-arguments", "encode", lambda c: [f"run_dir={c.tmp}"],
-         ("missing input=..., output=...", "usage: python -m src.encode")),
+         ("missing input=..., output=...", "python -m src.encode")),
     Case("encode-not-key-value", "encode", lambda c: ["run_dir"],
          ("arguments must be key=value; got ['run_dir']",)),
     Case("encode-unknown-key", "encode", lambda c: _enc(c, "batchsize=3"),
@@ -430,9 +430,9 @@ CASES: list[Case] = [
          marks=(pytest.mark.skipif(torch.cuda.is_available(), reason="a machine with CUDA"),)),
     # ------------------------------------------------ src.export
     Case("export-missing-output", "export", lambda c: [f"run_dir={c.tmp}"],
-         ("usage: python -m src.export run_dir=",)),
+         ("python -m src.export run_dir=",)),
     Case("export-unknown-key", "export", lambda c: [f"run_dir={c.tmp}", "output=e.pt", "x=1"],
-         ("usage: python -m src.export", "error: unknown keys ['x']")),
+         ("python -m src.export", "error: unknown keys ['x']")),
     Case("export-output-suffix", "export",
          lambda c: [f"run_dir={c.tmp}", f"output={c.tmp / 'e.zip'}"],
          ("e.zip: use .pt (TorchScript) or .onnx",)),
@@ -442,7 +442,7 @@ CASES: list[Case] = [
     Case("export-output-parent-is-a-file", "export",
          lambda c: [f"run_dir={c.run}", f"output={_touch(c, 'plain')}/e.pt"],
          ("plain",)),
-    # ------------------------------------------------ src.report
+    # ------------------------------------------------ src.experiments.report
     Case("report-no-folder-argument", "report", lambda c: [],
          ("usage: python -m src.report", "the following arguments are required: folder"),
          code=2),

@@ -120,7 +120,7 @@ def test_bernoulli_per_batch_vs_per_sample(monkeypatch):
 
 
 def test_benchmark_bank_line_times_both_searches_and_they_agree():
-    from src.bench import bench_bank
+    from src.benchmarks.step import bench_bank
 
     out = bench_bank([2000], queries=8, dim=10, reps=1)
     assert out["bank_same_result_n2000"] is True

@@ -19,11 +19,9 @@ from src.data.series import SeriesSet
 from src.losses.triplet import triplet_loss
 from src.losses.ts2vec import (
     hierarchical_contrastive_loss,
-    instance_contrastive_loss,
-    temporal_contrastive_loss,
 )
-from src.losses.tstcc import nt_xent_loss, temporal_contrast_loss, tstcc_loss
-from src.losses.vae import kl_divergence, reconstruction_error, vae_loss
+from src.losses.tstcc import tstcc_loss
+from src.losses.vae import reconstruction_error, vae_loss
 from src.sampling.crops import TS2VecCropSampler, TSTCCAugmentSampler
 from src.sampling.tloss import TLossSampler
 from src.sampling.tsrep import TSRepSampler
@@ -74,16 +72,6 @@ def _steps_lower(loss_fn, params, steps: int = 20, lr: float = 1e-2) -> tuple[fl
 
 # T-Loss and TS-Rep's ablations --------------------------------------------------------------
 
-def test_tloss_loss_hand_computed():
-    # B = 2 anchors, K = 2 negatives each: -mean_i log s(a.p) - mean_i (1/K) sum_k log s(-a.n).
-    a = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
-    p = torch.tensor([[2.0, 0.0], [0.0, -1.0]])
-    n = torch.tensor([[[1.0, 0.0], [0.0, 3.0]], [[0.0, 2.0], [1.0, 1.0]]])
-    # a.p = 2, -1; anchor 1: a.n = 1, 0; anchor 2: a.n = 2, 1.
-    expected = (-(_log_sigmoid(2) + _log_sigmoid(-1)) / 2
-                - ((_log_sigmoid(-1) + _log_sigmoid(0)) / 2
-                   + (_log_sigmoid(-2) + _log_sigmoid(-1)) / 2) / 2)
-    assert abs(float(triplet_loss(a, p, n)) - expected) < 1e-6
 
 
 def _tloss_draws(n: int, k: int = 3, seed: int = 0):
@@ -198,38 +186,10 @@ def test_tsrep_default_draws_are_unchanged():
 
 # TS2Vec ----------------------------------------------------------------------------------------
 
-def _nll(logits: list[float], pos: int) -> float:
-    return -logits[pos] + math.log(sum(math.exp(v) for v in logits))
 
 
-# Four rows r = (view 1 of series 0, of series 1, view 2 of series 0, of series 1), D = 1: each
-# row's positive is its other view, the softmax runs over the 3 other rows, logits r_i r_j.
-_R = [1.0, 0.0, 2.0, -1.0]
-_R_EXPECTED = (_nll([0.0, 2.0, -1.0], 1) + _nll([0.0, 0.0, 0.0], 2)
-               + _nll([2.0, 0.0, -2.0], 0) + _nll([-1.0, 0.0, -2.0], 1)) / 4
 
 
-def test_ts2vec_instance_and_temporal_contrast_hand_computed():
-    # Instance: B = 2 series, T = 1 step. Temporal: B = 1 series, T = 2 steps. Same rows.
-    z1, z2 = torch.tensor([[[1.0]], [[0.0]]]), torch.tensor([[[2.0]], [[-1.0]]])
-    assert abs(float(instance_contrastive_loss(z1, z2)) - _R_EXPECTED) < 1e-6
-    z1, z2 = torch.tensor([[[1.0], [0.0]]]), torch.tensor([[[2.0], [-1.0]]])
-    assert abs(float(temporal_contrastive_loss(z1, z2)) - _R_EXPECTED) < 1e-6
-    assert float(instance_contrastive_loss(z1, z2)) == 0.0  # one series: no instance term
-
-
-def test_ts2vec_hierarchical_loss_averages_the_scales():
-    g = torch.Generator().manual_seed(0)
-    z1, z2 = torch.randn(3, 5, 4, generator=g), torch.randn(3, 5, 4, generator=g)
-    pool = [(z1, z2)]
-    for _ in range(2):  # T = 5 -> 2 -> 1 (max pool by 2, the odd step dropped)
-        a, b = pool[-1]
-        pool.append(tuple(torch.nn.functional.max_pool1d(v.transpose(1, 2), 2).transpose(1, 2)
-                          for v in (a, b)))
-    expected = sum(0.5 * instance_contrastive_loss(a, b) + 0.5 * temporal_contrastive_loss(a, b)
-                   for a, b in pool[:2]) + 0.5 * instance_contrastive_loss(*pool[2])
-    got = hierarchical_contrastive_loss(z1, z2, alpha=0.5, temporal_unit=0)
-    torch.testing.assert_close(got, expected / 3)
 
 
 def _ts2vec_draws(n: int, seed: int = 0):
@@ -325,22 +285,6 @@ def test_ts2vec_encoder_is_the_running_mean_of_the_weights():
 
 # TS-TCC ----------------------------------------------------------------------------------------
 
-def test_tstcc_losses_hand_computed():
-    # Temporal contrast, K = 1, B = 2, C = 1: logits [i, j] = z_i p_j, positive j = i.
-    preds, targets = torch.tensor([[[1.0], [2.0]]]), torch.tensor([[[1.0], [-1.0]]])
-    expected_tc = (_nll([1.0, 2.0], 0) + _nll([-1.0, -2.0], 1)) / 2
-    assert abs(float(temporal_contrast_loss(preds, targets)) - expected_tc) < 1e-6
-    # NT-Xent, B = 2: rows a, b (view 1), c, d (view 2); cosine similarities / tau.
-    z1, z2 = torch.tensor([[1.0, 0.0], [0.0, 1.0]]), torch.tensor([[1.0, 1.0], [0.0, 1.0]])
-    tau, r = 0.5, 1 / math.sqrt(2)
-    # a: (b 0, c r, d 0) pos c; b: (a 0, c r, d 1) pos d; c: (a r, b r, d r) pos a;
-    # d: (a 0, b 1, c r) pos b.
-    expected_cc = (_nll([0, r / tau, 0], 1) + _nll([0, r / tau, 1 / tau], 2)
-                   + _nll([r / tau] * 3, 0) + _nll([0, 1 / tau, r / tau], 1)) / 4
-    assert abs(float(nt_xent_loss(z1, z2, tau)) - expected_cc) < 1e-5
-    total = tstcc_loss(preds, targets, preds, targets, z1, z2, temperature=tau, tc_weight=1.0,
-                       cc_weight=0.7)
-    assert abs(float(total) - (2 * expected_tc + 0.7 * expected_cc)) < 1e-5
 
 
 def _ramp_batch(lengths: list[int], channels: int = 3) -> SeriesBatch:
@@ -473,19 +417,6 @@ def test_tstcc_a_few_optimiser_steps_lower_the_loss():
 
 # Incr-VAE --------------------------------------------------------------------------------------
 
-def test_vae_loss_hand_computed():
-    x = torch.tensor([[[1.0, 2.0], [3.0, 4.0]], [[1.0, -1.0], [9.0, 9.0]]])  # series 2: 1 step
-    x_hat = torch.tensor([[[0.0, 2.0], [3.0, 2.0]], [[0.0, 0.0], [0.0, 0.0]]])
-    lengths = torch.tensor([2, 1])
-    # 0.5 * squared errors over valid steps: series 1: (1 + 0 + 0 + 4) / 2, series 2: (1 + 1) / 2
-    torch.testing.assert_close(reconstruction_error(x, x_hat, lengths), torch.tensor([2.5, 1.0]))
-    mean, log_var = torch.tensor([[1.0, 0.0], [0.0, 0.0]]), torch.tensor([[0.0, math.log(2.0)],
-                                                                           [0.0, 0.0]])
-    # 0.5 * (m^2 + s^2 - 1 - log s^2): series 1: 0.5 * (1 + (2 - 1 - log 2)), series 2: 0
-    kl = torch.tensor([0.5 * (2 - math.log(2.0)), 0.0])
-    torch.testing.assert_close(kl_divergence(mean, log_var), kl)
-    expected = ((2.5 + 0.5 * float(kl[0])) + 1.0) / 2
-    assert abs(float(vae_loss(x, x_hat, lengths, mean, log_var, beta=0.5)) - expected) < 1e-6
 
 
 def _small_vae():

@@ -60,12 +60,12 @@ def test_tsrep_defaults_are_the_papers():
 
 
 def test_every_range_key_exists_in_some_config_and_the_api_shares_the_ranges():
-    """src/checks.py RANGES is the one table of numeric limits: each key is a real config key
+    """src/run/config_checks.py RANGES is the one table of numeric limits: each key is a real config key
     (a typo would never be checked), and every numeric TSRep argument sets one of them."""
     from omegaconf import OmegaConf
 
     from src.api import PARAMS, TYPES
-    from src.checks import _ABSENT, RANGES
+    from src.run.config_checks import _ABSENT, RANGES
 
     configs = [compose_cfg([f"model={m}"]) for m in MODELS]
     for key in RANGES:
@@ -92,7 +92,7 @@ def test_check_config_refuses_out_of_range_values(key, value, message):
     from omegaconf import OmegaConf
 
     from src.api import PARAMS, TSRep
-    from src.checks import ConfigError, check_config
+    from src.run.config_checks import ConfigError, check_config
 
     cfg = compose_cfg(["model=tsrep"])
     OmegaConf.update(cfg, key, value, merge=False)
@@ -119,7 +119,7 @@ def test_the_sampler_bounds_are_the_checks_bounds(min_frac, max_frac):
     from omegaconf import OmegaConf
 
     from src.api import TSRep
-    from src.checks import ConfigError, check_config
+    from src.run.config_checks import ConfigError, check_config
     from src.sampling.tsrep import TSRepSampler
 
     try:
@@ -150,7 +150,7 @@ def test_the_sampler_bounds_are_the_checks_bounds(min_frac, max_frac):
 def test_every_shipped_config_passes_the_key_and_choice_checks(model):
     """check_keys finds no unknown key in any shipped model (and dataset) config: the check
     names only keys the user added."""
-    from src.checks import check_choices, check_keys
+    from src.run.config_checks import check_choices, check_keys
 
     for dataset in DATASETS:
         cfg = compose_cfg([f"model={model}", f"dataset={dataset}",
@@ -171,7 +171,7 @@ def test_every_shipped_config_passes_the_key_and_choice_checks(model):
     ("model.bank.warmup=x", "model.bank.warmup='x': expected one of paper, reference"),
 ])
 def test_unknown_keys_and_values_are_one_line_errors(override, message):
-    from src.checks import ConfigError, check_config
+    from src.run.config_checks import ConfigError, check_config
 
     with pytest.raises(ConfigError) as info:
         check_config(compose_cfg(["model=tsrep", override]))
@@ -188,8 +188,8 @@ def test_unknown_keys_and_values_are_one_line_errors(override, message):
 def test_crops_clamped_to_one_step_are_warned(fracs, shortest, warned):
     import numpy as np
 
-    from src.checks import crop_warning
     from src.data.series import SeriesSet
+    from src.run.config_checks import crop_warning
     from src.sampling.tsrep import TSRepSampler
 
     sampler = TSRepSampler(*fracs)
@@ -204,3 +204,49 @@ def test_crops_clamped_to_one_step_are_warned(fracs, shortest, warned):
     assert message.startswith(f"model.sampler.min_frac={fracs[0]}, max_frac={fracs[1]} on the "
                               f"shortest train series d.npz[1] ({shortest} steps) {warned}")
     assert crop_warning(TSRepSampler(*fracs, positive="inside"), train) is None  # unused
+
+
+# (target, key): a YAML value that is meant to differ from the Python default, and why
+INTENDED = {
+    ("src.data.borealtc.load_borealtc", "classes"): "the config lists the five terrains; "
+                                                     "Python's None reads them from the folder",
+    ("src.experiments.sweep.SweepCallback", "require"): "each experiment names its own keys",
+}
+
+
+def _targets(node, path: str):
+    if isinstance(node, dict):
+        if "_target_" in node:
+            yield path, node
+        for k, v in node.items():
+            yield from _targets(v, f"{path}.{k}")
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _targets(v, f"{path}[{i}]")
+
+
+def test_a_yaml_value_and_the_python_default_of_our_targets_agree():
+    """docs/architecture.md, "Defaults": where conf/ sets a key of one of our `_target_`s
+    that also has a Python default, the two are equal (or the difference is INTENDED)."""
+    import inspect
+
+    from hydra.utils import get_object
+    from omegaconf import OmegaConf
+
+    differ = []
+    for file in sorted(CONF.rglob("*.yaml")):
+        tree = OmegaConf.to_container(OmegaConf.load(file), resolve=False)
+        for where, node in _targets(tree, file.stem):
+            target = str(node["_target_"])
+            if not target.startswith("src."):
+                continue
+            params = inspect.signature(get_object(target)).parameters
+            for key, value in node.items():
+                p = params.get(key)
+                if (key.startswith("_") or p is None or p.default is inspect.Parameter.empty
+                        or isinstance(value, str) and value.startswith("${")):
+                    continue
+                if value != p.default and (target, key) not in INTENDED:
+                    differ.append(f"{file.relative_to(CONF)}: {where}.{key} = {value!r}, "
+                                  f"Python default {p.default!r}")
+    assert differ == []

@@ -1,11 +1,10 @@
-"""TensorBoard dashboard of a run (src.loggers, src.evaluation.plots): the custom-scalars
+"""TensorBoard dashboard of a run (src.run.loggers, src.evaluation.plots): the custom-scalars
 layout that opens on the training and clusterability curves, the final metrics as one point
 each, the projector's label metadata, the t-SNE image at a readable size, and no tb/ folder
 without a TensorBoard logger. The event files are read back with TensorBoard's own reader."""
 
 from __future__ import annotations
 
-import inspect
 import json
 import urllib.parse
 import warnings
@@ -16,15 +15,13 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from tensorboard.plugins.custom_scalar import layout_pb2
 
-from src import loggers, scoring
 from src.evaluation import plots
+from src.run import loggers
 from src.train import train
 from tests.conftest import compose_cfg
 
-TINY = ["dataset=basicmotions", "trainer.max_steps=4", "trainer.log_every_n_steps=1",
-        "model.encoder.channels=4", "model.encoder.depth=1", "model.encoder.reduced_size=4",
-        "model.encoder.out_dim=4", "threads=1", "callbacks.progress=null",
-        "callbacks.clusterability.every_n_epochs=1", "eval.svm_max_iter=1000"]
+TINY = ["dataset=basicmotions", "debug=tiny", "model/encoder=tiny_cnn", "trainer.max_steps=4",
+        "trainer.log_every_n_steps=1", "callbacks.clusterability.every_n_epochs=1"]
 LAYOUT_TAG = "custom_scalars__config__"
 
 
@@ -162,8 +159,6 @@ def test_dashboard_url_turns_smoothing_off_and_pins_the_curves():
                     "cluster/dbi"]
 
 
-@pytest.mark.skipif("evaluation_writer" not in inspect.getsource(scoring),
-                    reason="src.scoring still opens its SummaryWriter unconditionally")
 def test_csv_logger_leaves_no_tensorboard_folder(tmp_path, one_thread):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from src.data.borealtc import fuse, load_borealtc
-from src.data.custom import load_folder, load_npz
 from src.data.published import load_published
 from src.data.series import (
     DataError,
@@ -21,6 +20,7 @@ from src.data.series import (
     resolve_class,
     stratified_split,
 )
+from src.data.series_files import load_folder, load_npz
 from src.data.uci_robot import load_uci_robot
 from tests.conftest import SHARED_DATA
 

@@ -14,10 +14,10 @@ import pandas as pd
 import pytest
 import torch
 
-from src.data.custom import load_folder, load_npz, read_table
 from src.data.datamodule import SeriesDataModule
 from src.data.published import load_published, read_npz
 from src.data.series import DataError, SeriesSet, Splits, encode_labels, label_strings
+from src.data.series_files import load_folder, load_npz, read_table
 from src.data.standardise import channel_stats, standardise
 from tests.conftest import compose_cfg
 

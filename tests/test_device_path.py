@@ -2,7 +2,7 @@
 
 On a GPU, bool(t), int(t), t.item() or t.tolist() on a device tensor waits for the device.
 These tests mark every tensor that would live on the device with a tensor subclass
-(`OnDevice`, propagated through every op), tell src.hardware.on_host that such tensors are
+(`OnDevice`, propagated through every op), tell src.machine.hardware.on_host that such tensors are
 not in host memory, and record each Python read of one during TS-Rep's step: there must be
 none. Host-side work (planning length buckets on `host_lengths`, the CPU generator's
 Bernoulli draw) stays on plain CPU tensors and is allowed.
@@ -16,12 +16,12 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from src import hardware
 from src.data.batch import SeriesBatch, pad_series
 from src.losses.triplet import triplet_loss
+from src.machine import hardware
 from src.models.encoder import CausalCNNEncoder
 from src.sampling.tsrep import TSRepSampler
-from src.systems import checks
+from src.systems import finite_loss as checks
 from src.systems.triplet import TripletSystem
 
 READS = ("__bool__", "__int__", "__float__", "__index__", "item", "tolist", "numpy")

@@ -12,7 +12,7 @@ import torch
 from src.data.series import SeriesSet
 from src.data.standardise import standardise
 from src.encode import main
-from src.represent import encode_series, encode_set
+from src.models.represent import encode_series, encode_set
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 @pytest.fixture(scope="module")
 def reference(trained_run):
     """(raw BasicMotions test series, training-pipeline encoder, train mean, train std)."""
-    from src.runs import load_run
+    from src.run.load import load_run
 
     _, system, dm = load_run(trained_run)
     from src.data.aeon_bundled import load_aeon
@@ -251,7 +251,7 @@ def test_a_run_without_recorded_names_takes_them_from_its_training_folder(tmp_pa
     import shutil
 
     from src.encode import run_channels
-    from src.runs import load_config
+    from src.run.load import load_config
 
     root = tmp_path / "logs"
     for c in ("x", "y"):
@@ -263,7 +263,7 @@ def test_a_run_without_recorded_names_takes_them_from_its_training_folder(tmp_pa
                run / "checkpoints" / "last.ckpt")
     (run / ".hydra" / "config.yaml").write_text(
         "dataset:\n  root: " + str(root) + "\n  loader:\n    _target_: "
-        "src.data.custom.load_folder\n    root: ${..root}\n    labels: folders\n"
+        "src.data.series_files.load_folder\n    root: ${..root}\n    labels: folders\n"
         "    time_column: time\n    columns: null\n")
     assert run_channels(run, load_config(run), "last.ckpt") == SHUFFLED
     cfg = load_config(run)

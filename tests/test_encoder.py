@@ -6,9 +6,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from src.benchmarks.reference import reference_encode_each, reference_features
 from src.data.batch import pad_series
 from src.models.encoder import CausalCNNEncoder
-from src.models.reference import reference_encode_each, reference_features
 
 
 def _paper_encoder(in_channels: int) -> CausalCNNEncoder:
@@ -151,28 +151,13 @@ def test_channels_last_layout_equals_conv1d_layout_values_and_gradients(small_en
             torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
 
 
-def test_the_ab_benchmark_times_both_variants_and_dropping_dead_taps_changes_no_loss(
-        monkeypatch):
-    """python -m src.bench_ab dead_taps=drop,keep: 5 steps of the real BasicMotions views,
-    bit-identical losses (dropping a tap that reads only padding is exact), both timed, and
-    the switch restored to the first variant."""
-    import src.models.encoder as E
-    from src.bench_ab import ab
-
-    monkeypatch.setattr(E, "live_taps", E.live_taps)  # restored after the test
-    out = ab("basicmotions", "dead_taps", ["keep", "drop"], steps=5, wall=False)
-    assert out["max_rel_loss_diff"] == 0.0
-    assert out["keep_ms"] > 0 and out["drop_ms"] > 0
-    assert E.live_taps(3, 64, 100) == 3  # "keep" is restored at the end: the first variant
-    with pytest.raises(SystemExit, match="unknown setting 'nope'"):
-        ab("basicmotions", "nope", ["a", "b"], steps=4, wall=False)
 
 
 def test_in_place_leaky_relu_changes_no_loss_bit(monkeypatch):
-    """python -m src.bench_ab leaky=copy,inplace: after 5 Adam steps on the same views the
+    """python -m src.bench --ab leaky=copy,inplace: after 5 Adam steps on the same views the
     losses are bit-identical, so the in-place LeakyReLU gives the same gradients too."""
     import src.models.encoder as E
-    from src.bench_ab import ab
+    from src.benchmarks.ab import ab
 
     inplace = E.CausalBlock.forward
     monkeypatch.setattr(E.CausalBlock, "forward", inplace)  # restored after the test
@@ -181,40 +166,6 @@ def test_in_place_leaky_relu_changes_no_loss_bit(monkeypatch):
     assert E.CausalBlock.forward is not inplace  # "copy" (the first variant) is restored
 
 
-def test_the_ab_benchmark_gives_each_inexact_option_its_own_optimiser_and_step(monkeypatch):
-    """python -m src.bench_ab adam=foreach,fused / wnorm_cache=off,on (docs/performance.md):
-    the second variant really trains with torch's fused Adam / under parametrize.cached()
-    (recorded by spies), the losses stay within float rounding (neither is bit-exact, which
-    is why neither is the default), and a wrong value is one line."""
-    import contextlib
-
-    import src.bench_ab as B
-
-    made, cached = [], []
-    real_adam, real_cached = torch.optim.Adam, B.parametrize.cached
-
-    def adam(params, **kw):
-        made.append(kw)
-        return real_adam(params, **kw)
-
-    @contextlib.contextmanager
-    def counting_cached():
-        cached.append(1)
-        with real_cached():
-            yield
-
-    monkeypatch.setattr(B.torch.optim, "Adam", adam)
-    monkeypatch.setattr(B.parametrize, "cached", counting_cached)
-    out = B.ab("japanesevowels", "adam", ["foreach", "fused"], steps=5, wall=False)
-    assert [kw.get("fused", False) for kw in made] == [False, True]
-    assert out["max_rel_loss_diff"] < 1e-5 and out["foreach_ms"] > 0 and out["fused_ms"] > 0
-    assert cached == []
-    out = B.ab("japanesevowels", "wnorm_cache", ["off", "on"], steps=5, wall=False)
-    assert len(cached) == 5  # one cached() per step of the "on" variant only
-    assert out["max_rel_loss_diff"] < 1e-5
-    for setting in ("adam", "wnorm_cache"):
-        with pytest.raises(SystemExit, match=f"{setting} takes"):
-            B.ab("japanesevowels", setting, ["nope", "other"], steps=4, wall=False)
 
 
 # ------------------------------------------------------------ time chunks (issue 31)

@@ -210,7 +210,7 @@ def test_precomputed_distances_survive_features_far_from_zero():
 
 
 def test_unknown_svm_kernel_is_refused_before_training():
-    from src.checks import ConfigError, check_config
+    from src.run.config_checks import ConfigError, check_config
 
     with pytest.raises(ConfigError, match="eval.svm_kernel='rbf2': expected one of "
                                           "precomputed, libsvm"):
@@ -340,7 +340,11 @@ def test_src_evaluate_cli_on_a_short_trained_run_adds_every_key_twice_identicall
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     events = EventAccumulator(str(run / "tb")).Reload()
-    assert ALL_KEYS <= set(events.Tags()["scalars"])
+    # cluster/* extend the training curves; the other numbers are one-point final/<key>
+    # (the Time Series tab opens on the curves: src.run.scoring, src.run.loggers)
+    tags = set(events.Tags()["scalars"])
+    assert {k if k.startswith("cluster/") else "final/" + k for k in ALL_KEYS} <= tags
+    assert not {k for k in ALL_KEYS if not k.startswith("cluster/")} & tags
     assert {"eval/tsne", "eval/anomaly_roc", "eval/confusion_matrix"} <= set(
         events.Tags()["images"])
 

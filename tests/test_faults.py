@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from src.io.commands import python
 from tests.conftest import REPO, train_cli
 
 # BasicMotions: 40 train series, batch 8 -> 5 steps per epoch; NN active from epoch 2.
@@ -88,7 +89,7 @@ def test_a_folder_in_use_is_refused_and_sigterm_stops_a_run_that_resumes_exactly
     ckpt, err = _signal_after_first_checkpoint(proc, run, log, signal.SIGTERM, 143)
     assert "Traceback" not in err
     stop = re.search(r"stopped by SIGTERM at step (\d+): the checkpoint of step (\d+) is kept "
-                     rf"in {re.escape(str(ckpt))}; continue the run with: python -m src.train "
+                     rf"in {re.escape(str(ckpt))}; continue the run with: \S*python -m src.train "
                      rf"resume=true hydra.run.dir={re.escape(str(run))}", err)
     assert stop, err[-2000:]
     step = torch.load(ckpt, weights_only=True)["global_step"]
@@ -127,7 +128,7 @@ def test_sigint_saves_at_the_next_step_and_the_run_resumes_exactly(full, tmp_pat
     ckpt, err = _signal_after_first_checkpoint(proc, run, log, signal.SIGINT, 130)
     assert "Traceback" not in err and "Ctrl-C: saving a checkpoint at the next step" in err
     stop = re.search(r"stopped by SIGINT at step (\d+): the checkpoint of step (\d+) is kept "
-                     rf"in {re.escape(str(ckpt))}; continue the run with: python -m src.train "
+                     rf"in {re.escape(str(ckpt))}; continue the run with: \S*python -m src.train "
                      rf"resume=true hydra.run.dir={re.escape(str(run))}", err)
     assert stop, err[-2000:]
     step = torch.load(ckpt, weights_only=True)["global_step"]
@@ -251,7 +252,7 @@ def test_non_finite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(
 
 
 def test_ddp_two_processes_share_the_single_process_bank(tmp_path):
-    from src.represent import encode_set
+    from src.models.represent import encode_set
     from src.train import build_datamodule, build_system
     from tests.conftest import compose_cfg
 
@@ -282,9 +283,9 @@ def test_ctrl_c_outside_the_training_loop_says_what_is_kept(tmp_path):
     assert _interrupted(tmp_path) == "stopped by SIGINT before training started"
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
-    assert "continue with python -m src.train resume=true hydra.run.dir=" in \
+    assert f"continue with {python()} -m src.train resume=true hydra.run.dir=" in \
         _interrupted(tmp_path)
     (tmp_path / "metrics.json").write_text("{}")  # trained: interrupted while scoring
     assert _interrupted(tmp_path) == (
         f"stopped by SIGINT after training: the trained run is kept in {tmp_path}; score it "
-        f"with: python -m src.evaluate run_dir={tmp_path}")
+        f"with: {python()} -m src.evaluate run_dir={tmp_path}")

@@ -13,8 +13,8 @@ import pytest
 from hydra.utils import instantiate
 
 import src.evaluation.classify as classify_mod
-from src import sweep
 from src.data.published import load_published
+from src.experiments import sweep
 from tests.conftest import CONF, REPO, compose_cfg
 from tests.test_data_loaders import write_npz, write_published
 

@@ -66,7 +66,7 @@ def test_previous_epoch_bank_holds_the_crops_written_during_the_last_epoch():
 
 
 def test_a_previous_epoch_bank_is_not_the_train_set_reencoded():
-    from src.represent import encode_set
+    from src.models.represent import encode_set
 
     system, dm, _ = _fit(["model.bank.mode=previous_epoch", "model.bank.warmup_epochs=100"],
                          steps=5)

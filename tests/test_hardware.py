@@ -5,14 +5,14 @@ from __future__ import annotations
 import pytest
 import torch
 
-from src import hardware
-from src.build import fit
+from src.machine import hardware
+from src.run.build import fit
 from tests.conftest import compose_cfg
 
 
 @pytest.fixture
 def cpu(monkeypatch):
-    """Set the CPU flags and GPU that src.hardware sees."""
+    """Set the CPU flags and GPU that src.machine.hardware sees."""
     def set_(flags=(), cuda=False, cuda_bf16=False):
         monkeypatch.setattr(hardware, "cpu_flags", lambda: frozenset(flags))
         monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda)
@@ -47,7 +47,7 @@ def test_explicit_precision_is_kept(cpu, given):
 def test_fit_passes_the_resolved_precision_to_the_trainer(cpu, monkeypatch):
     """trainer.precision=auto-bf16 reaches Lightning as bf16-mixed on a mocked AMX CPU, and
     the default (auto) as 32-true there."""
-    import src.build as build
+    import src.run.build as build
 
     seen = {}
 

@@ -1,7 +1,7 @@
-"""Hyperparameter search (src.search, conf/hparams_search/): the validation split is
+"""Hyperparameter search (src.experiments.search, conf/hparams_search/): the validation split is
 stratified, seeded, disjoint from the rest of train, and replaces the test set so that a
 search never sees it; a tiny real 2-trial Optuna sweep writes the best files, retrains the
-best line on test, and src.report reads the folder."""
+best line on test, and src.experiments.report reads the folder."""
 
 from __future__ import annotations
 
@@ -13,18 +13,17 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from src import search
-from src.build import build_datamodule
 from src.data.series import DataError, SeriesSet, Splits
 from src.data.val_split import validation_split, with_validation
+from src.experiments import search
+from src.run.build import build_datamodule
 from tests.conftest import CONF, compose_cfg, multirun
 
 pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="hydra-optuna-sweeper")
 
 METHODS = ["tsrep", "tloss", "ts2vec", "tstcc", "incr_vae", "minirocket", "dtw_knn"]
-TINY = ["trainer.max_steps=2", "threads=1", "callbacks.clusterability.every_n_epochs=0",
-        "callbacks.progress=null", "model.encoder.depth=1", "model.encoder.channels=4",
-        "model.encoder.reduced_size=4", "eval.svm_max_iter=1000"]
+TINY = ["debug=tiny", "model.encoder.depth=1", "model.encoder.channels=4",
+        "model.encoder.reduced_size=4"]
 MARK = 1.0e6  # the value of every series of the fake test split
 
 
@@ -109,7 +108,7 @@ def test_every_method_has_a_search_space_with_the_same_budget():
             assert full.hydra.sweeper._target_.endswith("OptunaSweeper")
             assert len(full.hydra.sweeper.params) >= 1
             assert full.hydra.sweeper.sampler.seed == full.seed
-            assert full.hydra.callbacks.search._target_ == "src.search.SearchCallback"
+            assert full.hydra.callbacks.search._target_ == "src.experiments.search.SearchCallback"
             budgets.add(full.hydra.sweeper.n_trials)
             search.check_search(full, Path("/nonexistent"))  # objective and direction fit
     assert budgets == {20}
@@ -137,7 +136,7 @@ def test_two_trial_search_writes_the_best_files_retrains_and_reports(tmp_path, c
 
     line = (sweep / "best_overrides.txt").read_text().split()
     assert line[0] == "model=tsrep" and "dataset=basicmotions" in line
-    assert "trainer.max_steps=2" in line
+    assert "debug=tiny" in line  # the trials' own overrides are kept
     assert not any(o.startswith(("hparams", "hydra.", "dataset.val_")) for o in line)
     for key, value in best["params"].items():
         assert f"{key}={value}" in line
@@ -151,7 +150,7 @@ def test_two_trial_search_writes_the_best_files_retrains_and_reports(tmp_path, c
     out = capsys.readouterr().out
     assert "search: best trial" in out and "final retrain (test set)" in out
 
-    from src.search_report import REPORT_MD, is_search_folder, search_report
+    from src.experiments.search_report import REPORT_MD, is_search_folder, search_report
 
     assert is_search_folder(sweep) and not is_search_folder(tmp_path)
     md = search_report(sweep)
@@ -159,7 +158,7 @@ def test_two_trial_search_writes_the_best_files_retrains_and_reports(tmp_path, c
     for name in (REPORT_MD, "search_report.csv", "search_objective.png", "search_params.png"):
         assert (sweep / name).is_file()
     (sweep / REPORT_MD).unlink()
-    from src.report import main as report_main
+    from src.experiments.report import main as report_main
 
     report_main([str(sweep)])  # python -m src.report <search folder> dispatches here
     assert "**Best: trial" in capsys.readouterr().out and (sweep / REPORT_MD).is_file()

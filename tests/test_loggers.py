@@ -1,4 +1,4 @@
-"""Experiment trackers (src.loggers): one tiny real run logs to CSV, MLflow (a local store in
+"""Experiment trackers (src.run.loggers): one tiny real run logs to CSV, MLflow (a local store in
 tmp_path) and W&B offline at once; each holds the training scalars, the config as parameters,
 metrics.json's numbers, and (MLflow, W&B) metrics.json and the plots as artefacts."""
 
@@ -16,15 +16,13 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from src import loggers
+from src.run import loggers
 from src.train import train
 from tests.conftest import compose_cfg
 
 HAS_WANDB = importlib.util.find_spec("wandb") is not None
-TINY = ["dataset=basicmotions", "trainer.max_steps=4", "trainer.log_every_n_steps=1",
-        "model.encoder.channels=4", "model.encoder.depth=1", "model.encoder.reduced_size=4",
-        "model.encoder.out_dim=4", "threads=1", "callbacks.progress=null",
-        "callbacks.clusterability.every_n_epochs=1", "eval.svm_max_iter=1000"]
+TINY = ["dataset=basicmotions", "debug=tiny", "model/encoder=tiny_cnn", "trainer.max_steps=4",
+        "trainer.log_every_n_steps=1", "callbacks.clusterability.every_n_epochs=1"]
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import torch
 
-from src.checks import ConfigError
 from src.data.batch import SeriesBatch, pad_series
 from src.data.series import SeriesSet
 from src.models.encoder import CausalCNNEncoder
-from src.represent import length_batches
+from src.models.represent import length_batches
+from src.run.config_checks import ConfigError
 
 
 def _set(lengths: list[int], c: int = 2) -> SeriesSet:

@@ -16,10 +16,12 @@ import numpy as np
 import pytest
 import torch
 
-from src.data.pack import SplitSource, pack, write_store
+from src.data.pack import pack
 from src.data.packed import MANIFEST, PackedSeries, load_packed, stream_stats
 from src.data.series import DataError, SeriesSet
 from src.data.standardise import channel_stats
+from src.data.store_writer import SplitSource, write_store
+from src.io.commands import python
 from tests.conftest import REPO, compose_cfg
 
 SMALL = ["model.encoder.depth=2", "model.encoder.channels=8", "model.encoder.reduced_size=8",
@@ -44,7 +46,7 @@ def bm_store(tmp_path_factory):
     out = tmp_path_factory.mktemp("packed") / "bm"
     store, command = pack(["dataset=basicmotions", f"output={out}", "dtype=float64",
                            "progress=false"])
-    assert command == (f"python -m src.train dataset=packed dataset.path={out}\n"
+    assert command == (f"{python()} -m src.train dataset=packed dataset.path={out}\n"
                        "(dataset=packed takes the store's settings batch_size=8, "
                        "eval_batch_size=256, standardise=true, eval.nominal_class=standing, "
                        "eval.classify=true, eval.cv10=false)")
@@ -177,7 +179,7 @@ def test_streaming_statistics_equal_channel_stats(tmp_path, zero_padding):
 
 
 def _datamodules(store, overrides: list[str] = ()):
-    from src.build import build_datamodule
+    from src.run.build import build_datamodule
 
     memory = build_datamodule(compose_cfg(["paths.output_dir=unused", *SMALL, *overrides]))
     packed = build_datamodule(compose_cfg(["paths.output_dir=unused", *SMALL, *overrides,
@@ -212,10 +214,10 @@ def test_packed_datamodule_gives_the_in_memory_batches_and_views(bm_store, model
 
 
 def _fit(overrides: list[str], steps: int):
-    """A seeded run of `steps` steps (src.build's path) -> (system, datamodule, losses)."""
+    """A seeded run of `steps` steps (src.run.build's path) -> (system, datamodule, losses)."""
     import lightning as L
 
-    from src.build import build_datamodule, build_system, seed_run
+    from src.run.build import build_datamodule, build_system, seed_run
 
     class Losses(L.Callback):
         def __init__(self):
@@ -250,7 +252,7 @@ def test_three_training_steps_end_with_the_same_weights(bm_store):
 
 
 def test_encoding_reads_one_batch_at_a_time(bm_store, monkeypatch):
-    from src.represent import encode_set
+    from src.models.represent import encode_set
     from src.systems.base import RepresentationSystem  # noqa: F401  (import cost outside)
 
     memory, packed = _datamodules(bm_store)
@@ -278,7 +280,7 @@ def test_encoding_reads_one_batch_at_a_time(bm_store, monkeypatch):
 def test_each_rank_reads_only_its_shard(bm_store, monkeypatch):
     from types import SimpleNamespace
 
-    from src.build import build_datamodule
+    from src.run.build import build_datamodule
 
     reads: list[int] = []
     read = PackedSeries.read
@@ -306,8 +308,8 @@ def test_each_rank_reads_only_its_shard(bm_store, monkeypatch):
 @pytest.mark.slow  # two processes importing torch on 2 shared cores: 27-57 s here
 def test_train_cli_under_ddp_on_a_packed_store_keeps_the_single_process_bank(
         tmp_path, bm_store):
-    from src.build import build_datamodule, build_system
-    from src.represent import encode_set
+    from src.models.represent import encode_set
+    from src.run.build import build_datamodule, build_system
 
     run = tmp_path / "ddp"
     # 2 ranks x batch 8 -> 2 steps per epoch; 4 steps end on an epoch end (bank refreshed).
@@ -439,7 +441,7 @@ def test_a_manifest_edit_is_repaired_by_repacking_the_values(tmp_path):
 
 
 def test_stale_folders_of_killed_packs(tmp_path):
-    from src.data.pack import HOST, _process_gone, leftovers, remove_stale
+    from src.data.store_writer import HOST, _process_gone, leftovers, remove_stale
 
     zombie = subprocess.Popen(["true"])  # ended, not reaped: a zombie is gone too
     for _ in range(200):

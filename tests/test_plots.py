@@ -1,5 +1,5 @@
 """The figures a user reads: evaluation plots (src.evaluation.plots), the report's bar charts
-(src.report.bar_figure) and the search report's parameter panels (src.search_report)."""
+(src.experiments.report.bar_figure) and the search report's parameter panels (src.experiments.search_report)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 from matplotlib.colors import to_rgb
 
 from src.evaluation import plots
-from src.report import bar_figure, value_limits
-from src.search import Trial
-from src.search_report import log_ticks, params_figure
+from src.experiments.report import bar_figure, value_limits
+from src.experiments.search import Trial
+from src.experiments.search_report import log_ticks, params_figure
 
 WHO = plots.who_line("tsrep", "basicmotions", 3)
 

@@ -1,5 +1,5 @@
 """Progress on every long stage (issue 32): each logs a start and an end line with its time
-(src.callbacks.progress.stage, through logging: the console and train.log), bars show on a
+(src.io.console.stage, through logging: the console and train.log), bars show on a
 terminal only, the numbers do not depend on either, and the training bar is closed when a
 run stops on an error (not printed by tqdm's finaliser at interpreter exit)."""
 
@@ -11,8 +11,9 @@ import re
 import numpy as np
 import pytest
 
-from src.callbacks.progress import StepProgress, stage
+from src.callbacks.progress import StepProgress
 from src.data.series import SeriesSet
+from src.io.console import stage
 
 EVAL = {"nominal_class": None, "classify": True, "cv10": False}
 TIMED = re.compile(r" \.\.\. \d+\.\d s$")

@@ -1,4 +1,4 @@
-"""Run records (src.records): a record round trip, export skipping unfinished and recorded
+"""Run records (src.experiments.records): a record round trip, export skipping unfinished and recorded
 runs, a results=<campaign> multirun that records, skips and retrains on another code hash,
 the report from records equal to the report from the run folders, the mixing warnings."""
 
@@ -12,14 +12,12 @@ from unittest.mock import patch
 
 import pytest
 
-from src import records
-from src.report import _read_run, from_records, report
+from src.experiments import records
+from src.experiments.report import _read_run, from_records, report
 from tests.conftest import REPO, multirun
 
 # Smallest runs: one step, a one-layer CNN with L = 4, one thread, no downstream evaluation.
-TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
-        "callbacks.progress=null", "model.encoder.depth=1", "model.encoder.channels=4",
-        "model.encoder.reduced_size=4", "model.encoder.out_dim=4", "eval.after_train=false"]
+TINY = ["debug=tiny", "model/encoder=tiny_cnn", "trainer.max_steps=1", "eval.after_train=false"]
 EXCLUDE = ("hydra.job.config.override_dirname.exclude_keys=[seed,results,results_root,"
            + ",".join(o.split("=")[0] for o in TINY) + "]")
 HASH = "a" * 40  # the src/ + conf/ hash these tests pretend (other sessions edit the tree)
@@ -232,7 +230,7 @@ def test_parallel_appends_keep_every_line_whole(tmp_path):
 
 
 def test_one_source_hash_from_two_commits_is_one_code_version(campaign, tmp_path):
-    from src.report import group, mixing
+    from src.experiments.report import group, mixing
 
     rec = records.record_of(next((campaign / "sweep").rglob("seed0")), "same", "s/seed0")
     later = json.loads(json.dumps(rec))
@@ -384,7 +382,7 @@ def test_a_record_of_other_data_is_another_run_and_never_skips_a_job(tmp_path):
 
 
 def test_the_report_keeps_other_data_apart_and_older_records_with_theirs(tmp_path):
-    from src.report import group, mixing
+    from src.experiments.report import group, mixing
 
     folder = tmp_path / "c"
     folder.mkdir()
@@ -412,7 +410,7 @@ def test_the_report_keeps_other_data_apart_and_older_records_with_theirs(tmp_pat
 
 def test_the_committed_records_keep_one_data_per_dataset_name():
     """results/: every dataset name is one data (the docs tables keep their names)."""
-    from src.report import group
+    from src.experiments.report import group
 
     for path in sorted((REPO / "results").glob("*/runs.jsonl")):
         runs, problems = from_records(path.parent)

@@ -111,7 +111,7 @@ def test_the_checkpoint_is_written_before_the_final_scoring(tmp_path, monkeypatc
 def test_every_checkpoint_load_is_safe_even_when_torch_is_told_otherwise(trained_run, tmp_path,
                                                                          monkeypatch):
     from src import TSRep
-    from src.runs import CheckpointError, read_checkpoint
+    from src.run.load import CheckpointError, read_checkpoint
     from src.train import run as run_cli
 
     monkeypatch.setenv("TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD", "1")

@@ -12,10 +12,11 @@ from unittest.mock import patch
 import pytest
 from omegaconf import OmegaConf
 
-from src import records
 from src.data.pack import pack
 from src.data.packed import STORE_SETTINGS, settle_store_settings, source_setting
-from src.report import report
+from src.experiments import records
+from src.experiments.report import report
+from src.io.commands import python
 from tests.conftest import compose_cfg, multirun, train_cli
 
 # --- dataset=packed takes the store's settings ------------------------------------------------
@@ -34,7 +35,7 @@ def bm_store(tmp_path_factory) -> Path:
     standing; packed.yaml's defaults: batch 16, no nominal class)."""
     out = tmp_path_factory.mktemp("silent") / "bm"
     store, command = pack(["dataset=basicmotions", f"output={out}", "progress=false"])
-    assert command.splitlines()[0] == f"python -m src.train dataset=packed dataset.path={out}"
+    assert command.splitlines()[0] == f"{python()} -m src.train dataset=packed dataset.path={out}"
     assert "batch_size=8" in command and "eval.nominal_class=standing" in command
     return store
 
@@ -104,9 +105,7 @@ def test_a_store_trains_with_its_batch_size_and_scores_anomalies(bm_store, tmp_p
 
 # --- a results=<campaign> rerun that skips every job leaves nothing --------------------------
 
-TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
-        "callbacks.progress=null", "model.encoder.depth=1", "model.encoder.channels=4",
-        "model.encoder.reduced_size=4", "model.encoder.out_dim=4", "eval.after_train=false",
+TINY = ["debug=tiny", "model/encoder=tiny_cnn", "trainer.max_steps=1", "eval.after_train=false",
         "sweep_source_check=false"]  # other sessions edit the tree while the tests run
 EXCLUDE = ("hydra.job.config.override_dirname.exclude_keys=[seed,results,results_root,"
            + ",".join(o.split("=")[0] for o in TINY) + "]")

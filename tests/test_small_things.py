@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.io import merge_json_atomic, write_json_atomic
+from src.io.files import merge_json_atomic, write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 

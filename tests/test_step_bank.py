@@ -81,7 +81,7 @@ def test_previous_epoch_bank_takes_the_crops_every_n_steps():
 @pytest.mark.parametrize("key,value", [("model.bank.warmup_steps", -1),
                                        ("model.bank.refresh_every_n_steps", 0)])
 def test_step_settings_out_of_range_are_refused(key, value):
-    from src.checks import ConfigError, check_config
+    from src.run.config_checks import ConfigError, check_config
 
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         check_config(compose_cfg([f"{key}={value}"]))

@@ -4,7 +4,6 @@ real multiruns finish, a rerun skips finished jobs, the report gives known means
 from __future__ import annotations
 
 import csv
-import inspect
 import json
 import math
 import warnings
@@ -16,23 +15,20 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-import src.train
-from src import paper_numbers, sweep
 from src.data import transforms
 from src.data.series import SeriesSet, Splits
-from src.report import report
+from src.evaluation import metrics
+from src.experiments import paper_numbers, sweep
+from src.experiments.report import report
+from src.run.build import build_datamodule
 from tests.conftest import CONF, multirun
 
 EXPERIMENTS = ["paper_clustering", "paper_anomaly", "paper_classification", "ablation",
                "training_time"]
 METHODS = ["incr_vae", "tloss", "tstcc", "ts2vec", "tsrep"]
-# main() or a function it calls (src.train._job) asks skip_finished
-PATCHED = "skip_finished(cfg" in inspect.getsource(src.train)
-LENGTH_PATCHED = "with_length" in inspect.getsource(src.train.build_datamodule)
 
 # Smallest runs: one step, L = 4, one thread; these keys stay out of the folder names.
-TINY = ["trainer.max_steps=1", "threads=1", "callbacks.clusterability.every_n_epochs=0",
-        "callbacks.progress=null", "eval.plots=false"]
+TINY = ["debug=tiny", "trainer.max_steps=1", "eval.plots=false"]
 TINY_CNN = ["model.encoder.depth=1", "model.encoder.channels=4", "model.encoder.reduced_size=4"]
 SMALL_L = ["model.encoder.out_dim=4"]
 
@@ -59,15 +55,12 @@ def _configurations(experiment: str) -> list[str]:
 def test_every_experiment_sweeps_ten_seeds_with_the_resume_callback(experiment):
     cfg = OmegaConf.load(CONF / "experiment" / f"{experiment}.yaml")
     assert cfg.hydra.sweeper.params.seed == "range(10)"
-    assert cfg.hydra.callbacks.sweep._target_ == "src.sweep.SweepCallback"
+    assert cfg.hydra.callbacks.sweep._target_ == "src.experiments.sweep.SweepCallback"
     assert cfg.report.metrics
 
 
 def _compose_all(experiment: str, dataset: str) -> dict[str, object]:
     key, *choices = _configurations(experiment)
-    missing = [c for c in choices if key == "model" and not (CONF / "model" / f"{c}.yaml").exists()]
-    if missing:
-        pytest.skip(f"conf/model/{missing[0]}.yaml is not written yet")
     jobs = _jobs([f"experiment={experiment}", f"dataset={dataset}", "seed=0", "hydra.sweep.dir=x"])
     assert [j.overrides[0] for j in jobs] == [f"{key}={c}" for c in choices]
     return {c: j.cfg for c, j in zip(choices, jobs, strict=True)}
@@ -173,24 +166,6 @@ BASE = {"dataset": "basicmotions", "model": "tsrep", "seed": 0, "steps": 2000,
         "train_time_s": 1.0}
 
 
-def test_required_keys_follow_the_dataset_eval_config():
-    from tests.conftest import compose_cfg
-
-    off = compose_cfg(["eval.after_train=false"])
-    assert sweep.required_keys(off) == set(sweep.BASE_KEYS)
-    on = compose_cfg([])  # basicmotions: nominal class, classify, no cv10
-    assert sweep.required_keys(on) == (set(sweep.BASE_KEYS) | set(sweep.CLUSTER_KEYS)
-                                       | set(sweep.ANOMALY_KEYS) | {"classify/acc"})
-    cv = compose_cfg(["dataset.eval.cv10=true", "dataset.eval.nominal_class=null"])
-    assert sweep.required_keys(cv) == (set(sweep.BASE_KEYS) | set(sweep.CLUSTER_KEYS)
-                                       | {"classify/acc", "classify/cv10_acc"})
-    # a featurizer is always scored; DTW-1NN only classifies
-    raw = compose_cfg(["model=raw", "eval.after_train=false"])
-    assert set(sweep.CLUSTER_KEYS) <= sweep.required_keys(raw)
-    dtw = compose_cfg(["model=dtw_knn"])
-    assert sweep.required_keys(dtw) == set(sweep.BASE_KEYS) | {"classify/acc"}
-
-
 def test_finished_needs_every_required_key_and_all_steps(tmp_path):
     from tests.conftest import compose_cfg
 
@@ -206,7 +181,7 @@ def test_finished_needs_every_required_key_and_all_steps(tmp_path):
     # training done, evaluation missing: not finished
     scored = compose_cfg([])
     assert "classify/acc" in sweep.missing(good, scored)
-    full = dict(BASE, **{k: 0.5 for k in sweep.required_keys(scored) - set(BASE)})
+    full = dict(BASE, **{k: 0.5 for k in metrics.required_keys(scored) - set(BASE)})
     assert sweep.finished(_run_folder(tmp_path / "e", [], full, scored))
 
 
@@ -313,21 +288,17 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
     assert len(jobs) == 5 and all(j.finished for j in jobs)
     out = capsys.readouterr().out
     assert "sweep: 5 jobs" in out and "5 finished now" in out
-    if LENGTH_PATCHED:
-        lengths = {}
-        for j in jobs:
-            dm = src.train.build_datamodule(j.cfg)
-            lengths[j.overrides[0]] = set(dm.train_set.lengths) | set(dm.test_set.lengths)
-        assert lengths["ablation=fixed_length"] == lengths["ablation=no_nn"] == {29}
-        assert len(lengths["ablation=varying_length"]) > 1
+    lengths = {}
+    for j in jobs:
+        dm = build_datamodule(j.cfg)
+        lengths[j.overrides[0]] = set(dm.train_set.lengths) | set(dm.test_set.lengths)
+    assert lengths["ablation=fixed_length"] == lengths["ablation=no_nn"] == {29}
+    assert len(lengths["ablation=varying_length"]) > 1
 
     rows = report(tmp_path, paper=True)
     assert [r.label for r in rows] == [f"ablation={c}" for c in _configurations("ablation")[1:]]
     assert all(r.stats("cluster/nmi")[2] == 1 for r in rows)  # seeds' grouping: test_records
 
-    if not PATCHED:
-        pytest.skip("train.py's main() does not call src.sweep.skip_finished yet "
-                    "(the 3-line patch in src/sweep.py's docstring): rerun not tested")
     before = _metrics_mtimes(tmp_path)
     multirun(args)
     out = capsys.readouterr().out
@@ -346,8 +317,7 @@ def test_tiny_ablation_sweep_runs_reruns_and_reports(tmp_path, capsys):
 
 
 def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
-    missing = [m for m in METHODS if not (CONF / "model" / f"{m}.yaml").exists()]
-    methods = [m for m in METHODS if m not in missing]
+    methods = METHODS
     args = ["experiment=paper_clustering", "dataset=basicmotions", f"model={','.join(methods)}",
             "seed=0", f"hydra.sweep.dir={tmp_path / 'clustering'}", *TINY, *SMALL_L,
             _exclude(TINY + SMALL_L)]
@@ -366,8 +336,6 @@ def test_tiny_method_and_classification_sweeps_run(tmp_path, capsys):
                                            "classification/dtw_knn"]
     assert all(r.stats("classify/acc")[2] == 1 for r in rows)
     assert all(j.finished for j in _jobs(args))
-    if missing:
-        pytest.skip(f"conf/model/{missing[0]}.yaml is not written yet")
 
 
 def test_a_seed_only_sweep_stays_inside_its_folder(tmp_path):

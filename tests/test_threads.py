@@ -1,4 +1,4 @@
-"""The thread choice of `threads=null` (src.threads) on mocked load and affinity, the OpenMP
+"""The thread choice of `threads=null` (src.machine.threads) on mocked load and affinity, the OpenMP
 wait policy set before torch loads, and the early speed line of training."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from src import threads
+from src.machine import threads
 from tests.conftest import REPO
 
 

@@ -46,7 +46,7 @@ def test_nn_warmup_is_honoured_and_bank_holds_train_representations():
                              "model.bank.p=1.0"], steps=30)
     assert [f for e, f in rows if e < 3] == [0.0] * 15
     assert [f for e, f in rows if e >= 3] == [1.0] * 15
-    from src.represent import encode_set
+    from src.models.represent import encode_set
 
     # The bank was refreshed at the last epoch end with the current weights.
     z = encode_set(system.encoder, dm.train_set, 64)

@@ -6,7 +6,7 @@ name: folder
 root: null                # required: dataset.root=<folder>
 labels: folders           # folders: sub-folder name = class | <file>.csv with columns file,label | null
 loader:
-  _target_: src.data.custom.load_folder
+  _target_: src.data.series_files.load_folder
   _partial_: true
   root: ${..root}
   labels: ${..labels}

@@ -6,7 +6,7 @@ path: null                # required: dataset.path=<file.npz>
 test_path: null           # a second .npz for the test set; null = stratified split with a seed
 labels: labels            # name of the labels array; null for unlabelled data
 loader:
-  _target_: src.data.custom.load_npz
+  _target_: src.data.series_files.load_npz
   _partial_: true
   path: ${..path}
   test_path: ${..test_path}

@@ -22,4 +22,4 @@ hydra:
       seed: range(10)
   callbacks:
     sweep:
-      _target_: src.sweep.SweepCallback
+      _target_: src.experiments.sweep.SweepCallback

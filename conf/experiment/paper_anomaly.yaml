@@ -17,5 +17,5 @@ hydra:
       seed: range(10)
   callbacks:
     sweep:
-      _target_: src.sweep.SweepCallback
+      _target_: src.experiments.sweep.SweepCallback
       require: [dataset.eval.nominal_class]

@@ -22,5 +22,5 @@ hydra:
       seed: range(10)
   callbacks:
     sweep:
-      _target_: src.sweep.SweepCallback
+      _target_: src.experiments.sweep.SweepCallback
       require: [dataset.eval.classify]

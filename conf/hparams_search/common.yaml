@@ -1,7 +1,7 @@
 # @package _global_
 # What every search shares (each conf/hparams_search/<method>.yaml starts from it): Hydra's
 # Optuna sweeper (TPE, seeded by `seed`), the same trial budget for every method, the
-# validation split the objective is scored on, one folder per trial and src.search's
+# validation split the objective is scored on, one folder per trial and src.experiments.search's
 # callback (best_overrides.txt, best_config.yaml, the optional final retrain).
 #   python -m src.train -m hparams_search=<method> dataset=<name> [hydra.sweeper.n_trials=N]
 defaults:
@@ -30,4 +30,4 @@ hydra:
       seed: ${seed}
   callbacks:
     search:
-      _target_: src.search.SearchCallback
+      _target_: src.experiments.search.SearchCallback

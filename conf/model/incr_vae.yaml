@@ -8,7 +8,7 @@ defaults:
   - _self_
 
 name: incr_vae
-kind: learned          # trained by Lightning (src.kinds)
+kind: learned          # trained by Lightning (src.models.kinds)
 
 loss:
   _target_: src.losses.vae.vae_loss
@@ -24,7 +24,7 @@ optimizer:
 
 system:
   _target_: src.systems.vae.VAESystem
-  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
+  _partial_: true        # src.run.build.build_system adds encoder, loss, optimizer
   seed: ${seed}
   decoder:
     _target_: src.models.vae.GRUDecoder

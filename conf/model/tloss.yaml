@@ -10,7 +10,7 @@ defaults:
   - _self_
 
 name: tloss
-kind: learned          # trained by Lightning (src.kinds)
+kind: learned          # trained by Lightning (src.models.kinds)
 
 loss:
   _target_: src.losses.triplet.triplet_loss
@@ -25,7 +25,7 @@ optimizer:
 
 system:
   _target_: src.systems.triplet.TripletSystem
-  _partial_: true        # src.build.build_system adds encoder, loss, optimizer, n_train
+  _partial_: true        # src.run.build.build_system adds encoder, loss, optimizer, n_train
   seed: ${seed}
   nn_enabled: false      # T-Loss has no nearest-neighbour positive (the bank stays unused)
   nn_p: 0.0

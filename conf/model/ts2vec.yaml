@@ -10,7 +10,7 @@ defaults:
   - _self_
 
 name: ts2vec
-kind: learned          # trained by Lightning (src.kinds)
+kind: learned          # trained by Lightning (src.models.kinds)
 
 loss:
   _target_: src.losses.ts2vec.hierarchical_contrastive_loss
@@ -27,5 +27,5 @@ optimizer:
 
 system:
   _target_: src.systems.ts2vec.TS2VecSystem
-  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
+  _partial_: true        # src.run.build.build_system adds encoder, loss, optimizer
   average_weights: true  # the reference encodes with swa_utils.AveragedModel of the weights

@@ -6,7 +6,7 @@ defaults:
   - _self_
 
 name: tsrep
-kind: learned          # trained by Lightning (src.kinds)
+kind: learned          # trained by Lightning (src.models.kinds)
 
 loss:
   _target_: src.losses.triplet.triplet_loss
@@ -38,7 +38,7 @@ bank:
 
 system:
   _target_: src.systems.triplet.TripletSystem
-  _partial_: true        # src.build.build_system adds encoder, loss, optimizer, n_train
+  _partial_: true        # src.run.build.build_system adds encoder, loss, optimizer, n_train
   seed: ${seed}
   nn_enabled: ${model.bank.enabled}
   nn_p: ${model.bank.p}

@@ -12,7 +12,7 @@ defaults:
   - _self_
 
 name: tstcc
-kind: learned          # trained by Lightning (src.kinds)
+kind: learned          # trained by Lightning (src.models.kinds)
 
 loss:
   _target_: src.losses.tstcc.tstcc_loss
@@ -31,7 +31,7 @@ optimizer:
 
 system:
   _target_: src.systems.tstcc.TSTCCSystem
-  _partial_: true        # src.build.build_system adds encoder, loss, optimizer
+  _partial_: true        # src.run.build.build_system adds encoder, loss, optimizer
   seed: ${seed}
   temporal_contrast:
     _target_: src.models.tstcc.TemporalContrast

@@ -6,7 +6,7 @@ to the last CPU of this process's affinity, as another user's job in another ter
 be), times `python -m src.train`'s training loop (the default config: BasicMotions TS-Rep,
 its callbacks but the progress bar and the
 learning-rate monitor, no logger, no scoring) at threads=1, threads=2, threads=null (the
-default: src.threads.choose) and threads=2 with libgomp's own spinning wait policy
+default: src.machine.threads.choose) and threads=2 with libgomp's own spinning wait policy
 (GOMP_SPINCOUNT=300000, its default; what this package ran with before OMP_WAIT_POLICY=
 passive), each in a fresh process. Prints one JSON line per variant (median s/step over the
 steps after `WARMUP`, the load average before it) and a summary line with the ratios to
@@ -47,9 +47,9 @@ def time_loop(overrides: list[str], steps: int, max_seconds: float) -> dict:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from src.build import build_callbacks, build_datamodule, build_system, fit, seed_run
-    from src.run_dir import CONF
-    from src.threads import choose, torch_default
+    from src.io.paths import CONF
+    from src.machine.threads import choose, torch_default
+    from src.run.build import build_callbacks, build_datamodule, build_system, fit, seed_run
 
     with initialize_config_dir(str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"trainer.max_steps={steps + WARMUP}",
@@ -110,8 +110,8 @@ def main(argv: list[str]) -> None:
         overrides = [o for o in (args.one + "," + args.overrides).split(",") if o]
         print(json.dumps(time_loop(overrides, args.steps, args.max_seconds)))
         return
-    from src.hardware import cpu_model
-    from src.threads import usable_cores
+    from src.machine.hardware import cpu_model
+    from src.machine.threads import usable_cores
 
     cpus = sorted(os.sched_getaffinity(0))
     spinner = None if args.no_spin else _spinner(cpus[-1])

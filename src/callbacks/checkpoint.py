@@ -16,6 +16,8 @@ from typing import Any
 import lightning as L
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from src.io.commands import python
+
 # The exit status of a run stopped by a signal: 128 + the signal's number, as a shell reports
 # a process killed by it (a scheduler sees a failure, not success).
 STOP_STATUS = {"SIGTERM": 128 + signal.SIGTERM, "SIGINT": 128 + signal.SIGINT}
@@ -173,7 +175,7 @@ class PeriodicCheckpoint(L.Callback):
                 f"hydra.run.dir={run_dir}", STOP_STATUS[self.stopped_by])
         return RunStopped(
             head + f"{kept} is kept in {self.path}; continue "
-            f"the run with: python -m src.train resume=true hydra.run.dir={run_dir}",
+            f"the run with: {python()} -m src.train resume=true hydra.run.dir={run_dir}",
             STOP_STATUS[self.stopped_by])
 
     def on_save_checkpoint(self, trainer: L.Trainer, pl_module: L.LightningModule,

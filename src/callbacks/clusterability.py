@@ -45,7 +45,7 @@ class Clusterability(L.Callback):
         n_clusters = len(np.unique(train.labels))
         scores, skipped = clusterability(z, train.labels, n_clusters, self.seed)
         logged = {f"cluster/{k}": v for k, v in scores.items()}
-        for logger in trainer.loggers if logged else []:  # every tracker (src.loggers)
+        for logger in trainer.loggers if logged else []:  # every tracker (src.run.loggers)
             logger.log_metrics(logged, step=trainer.global_step)
         self.seconds += time.perf_counter() - start
         return logged, {f"cluster/{k}": v for k, v in skipped.items()}

@@ -61,9 +61,8 @@ class SeriesDataModule(L.LightningDataModule):
     A packed store's splits (dataset=packed, src.data.packed) stay on disk: statistics in
     one streaming pass, each series standardised as a batch reads it, with the same numbers.
     num_workers: DataLoader processes collating the training batches (0: in this process).
-    When the Trainer sets the module up (its system attached), the memory of the worst
-    training step is estimated and a run that cannot fit is refused before the first step
-    (src.systems.memory_budget, ConfigError naming the estimate and the option that fixes it).
+    The memory of the worst training step on this module's batches is estimated by the
+    system's setup (src.systems.memory_budget.check_memory), before the first step.
     """
 
     def __init__(self, loader: Callable[[], Splits], batch_size: int, eval_batch_size: int,
@@ -82,15 +81,12 @@ class SeriesDataModule(L.LightningDataModule):
         self.seed = seed
         self.batches: EpochBatches | None = None
         self._resume_step: int | None = None
-        self._memory_checked = False  # src.systems.memory_budget's check ran (check_memory)
         self.splits: Splits | None = None
         self.mean: np.ndarray | None = None
         self.std: np.ndarray | None = None
 
     def setup(self, stage: str | None = None) -> None:
         if self.splits is not None:
-            if stage == "fit":
-                self._check_memory()
             return
         raw = self.loader()
         if is_packed(raw):  # out-of-core: streaming statistics, standardised as read
@@ -117,34 +113,6 @@ class SeriesDataModule(L.LightningDataModule):
             warnings.warn(f"batch_size {self.batch_size} > {len(raw.train)} train series; "
                           f"using {len(raw.train)}", stacklevel=2)
             self.batch_size = len(raw.train)
-
-    def _check_memory(self) -> None:
-        """check_memory of the Trainer's system, when a Trainer set this module up."""
-        trainer = getattr(self, "trainer", None)
-        module = getattr(trainer, "lightning_module", None) if trainer is not None else None
-        if module is not None:
-            self.check_memory(module)
-
-    def check_memory(self, system: torch.nn.Module) -> None:
-        """src.systems.memory_budget's check of the worst training step of `system` (its encoder and
-        length buckets) on this module's train set, batch size and view sampler; once.
-
-        Raises ConfigError (one line: the estimate and the option that fixes it) when the
-        step cannot fit. Trainer.fit's setup calls it; a caller that writes files before fit
-        (src.train) calls it first, so that a refused run leaves nothing behind."""
-        encoder = getattr(system, "encoder", None)
-        if self._memory_checked or not isinstance(encoder, torch.nn.Module):
-            return
-        self._memory_checked = True
-        from src.systems.memory_budget import check_training_memory
-
-        try:
-            est = check_training_memory(self.train_set, self.batch_size, self.view_sampler,
-                                        encoder, int(getattr(system, "length_buckets", 1)))
-        except (RuntimeError, TypeError, NotImplementedError) as e:  # the probe cannot run
-            log.info("training memory not estimated: %s", e)
-            return
-        log.info("training memory, worst step: about %s", est.describe())
 
     @property
     def train_set(self) -> SeriesSet:

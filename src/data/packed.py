@@ -52,6 +52,7 @@ from src.data import checksums
 from src.data.checksums import VERIFY_DEFAULT, VERIFY_MODES
 from src.data.series import DataError, MissingDataError, Splits
 from src.data.standardise import check_float32, checked_stats, standardise_array, valid_length
+from src.io.commands import python
 
 FORMAT = "tsrep-packed"
 VERSION = 2  # 2: with checksums (src.data.checksums); 1: without, read with a warning
@@ -73,7 +74,7 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     file = path / MANIFEST
     if not file.is_file():
         raise MissingDataError(f"{file} not found: dataset.path must be a folder written by "
-                               "`python -m src.data.pack <dataset overrides> output=<dir>`")
+                               f"`{python()} -m src.data.pack <dataset overrides> output=<dir>`")
     try:
         manifest = json.loads(file.read_text())
     except (OSError, ValueError) as e:
@@ -119,7 +120,7 @@ def _get(manifest: Any, key: str) -> Any:
 
 def repack_hint(path: str | Path) -> str:
     """The end of every message about a damaged store: how to write it again."""
-    return (f"pack the data again (python -m src.data.pack <its dataset overrides> "
+    return (f"pack the data again ({python()} -m src.data.pack <its dataset overrides> "
             f"output={Path(path).expanduser().absolute()} overwrite=true)")
 
 
@@ -381,7 +382,7 @@ class _LazyNames(Sequence):
 
 class PackedSeries:
     """One split of a packed store, as a SeriesSet read lazily (the interface the
-    DataModule, the view samplers, src.represent and the evaluation use).
+    DataModule, the view samplers, src.models.represent and the evaluation use).
 
     series[i]:   series i, (T_i, C): the stored values (mode "raw"), cast to float32
                  ("float32"), or standardised in float64 with the train mean/std (C,) and
@@ -679,7 +680,7 @@ def load_packed(path: str | Path | None, verify: str = VERIFY_DEFAULT) -> Splits
     """
     if path is None:
         raise DataError("dataset=packed needs dataset.path=<folder written by "
-                        "python -m src.data.pack>")
+                        f"{python()} -m src.data.pack>")
     if verify not in VERIFY_MODES:
         raise DataError(f"dataset.verify={verify!r}: choose {', '.join(VERIFY_MODES)} "
                         "(full hashes every byte of the store; fast all but a sample of "

@@ -20,8 +20,8 @@ from src.data.series import (
     label_strings,
     strip_trailing_nan,
 )
-
-REPO = Path(__file__).resolve().parents[2]
+from src.io.commands import python
+from src.io.paths import PROJECT_ROOT as REPO
 
 # dataset -> variant -> file stem; the first variant is the default.
 STEMS = {
@@ -125,7 +125,7 @@ def load_published(dataset: str, eval_split: str, root: str | Path | None = None
     for part in ["training", *eval_parts]:
         path = root / f"{stem}_{part}_set.npz"
         series, labels = read_npz(
-            path, f"download it with `python -m src.data.download {dataset}` "
+            path, f"download it with `{python()} -m src.data.download {dataset}` "
             "or point dataset.root at the folder that holds it")
         if modality is not None:
             if series[0].shape[1] != QCAT_CHANNELS:

@@ -14,7 +14,7 @@ class DataError(ValueError):
 
 class ConfigError(DataError):
     """A config value that cannot give a run; the message names the key and the value
-    (src.checks re-exports it; defined here, beside DataError, so that any layer can raise
+    (src.run.config_checks re-exports it; defined here, beside DataError, so that any layer can raise
     it without importing the config checks)."""
 
 

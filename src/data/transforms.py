@@ -13,6 +13,19 @@ from src.data.series import SeriesSet, Splits
 LENGTH_MODES = ("native", "pad", "resample")
 
 
+
+def resample(x: np.ndarray, length: int) -> np.ndarray:
+    """(T, C) -> (length, C) by linear interpolation on a common [0, 1] time axis."""
+    t = x.shape[0]
+    if t == length:
+        return x
+    if t == 1:
+        return np.repeat(x, length, axis=0)
+    old, new = np.linspace(0.0, 1.0, t), np.linspace(0.0, 1.0, length)
+    return np.stack([np.interp(new, old, x[:, c]) for c in range(x.shape[1])], axis=1
+                    ).astype(x.dtype)
+
+
 def fixed_length(splits: Splits, mode: str | None) -> Splits:
     """The splits with every series brought to one length T, the longest series of train and
     test, for the fixed-length ablation (conf/ablation/fixed_length.yaml).
@@ -32,7 +45,6 @@ def fixed_length(splits: Splits, mode: str | None) -> Splits:
                         "memory; pass it to src.data.pack instead (the store then holds the "
                         "fixed-length series)")
     from src.data.standardise import channel_stats
-    from src.models.featurizers import resample
 
     length = int(max(splits.train.lengths.max(), splits.test.lengths.max()))
     fill = channel_stats(splits.train)[0]

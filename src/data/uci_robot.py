@@ -30,6 +30,7 @@ from src.data.series import (
     stratified_split,
     subset,
 )
+from src.io.commands import python
 
 PROBLEMS = ("lp1", "lp2", "lp3", "lp4", "lp5")
 NOMINAL = "normal"
@@ -40,7 +41,7 @@ def parse_lp(path: Path) -> tuple[list[np.ndarray], list[str], list[int]]:
     """Series (15, 6), class names and the line number of each sample of one lpX.data file."""
     if not path.is_file():
         raise MissingDataError(
-            f"{path} not found: download it with `python -m src.data.download uci_robot` "
+            f"{path} not found: download it with `{python()} -m src.data.download uci_robot` "
             f"or point dataset.root at the folder that holds lp1.data ... lp5.data"
         )
     series, classes, starts = [], [], []

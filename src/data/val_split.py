@@ -61,7 +61,7 @@ def with_validation(loader: Callable[[], Splits], fraction: float | None, seed: 
                     ) -> Callable[[], Splits]:
     """The dataset loader with its test split replaced by a validation split of `fraction`
     of train (see validation_split); the loader itself when fraction is None. For
-    src.build.build_datamodule."""
+    src.run.build.build_datamodule."""
     if fraction is None:
         return loader
     return functools.partial(_load_validation, loader, float(fraction), int(seed))

@@ -16,9 +16,9 @@ import sys
 import time
 from pathlib import Path
 
-from src.cli import exit_on_help
 from src.data.checksums import SAMPLE_BLOCKS, SAMPLE_BYTES, VERIFY_DEFAULT, drop_cache
 from src.data.series import DataError
+from src.io.commands import exit_on_help, python
 
 ARGS = {"path": None, "verify": VERIFY_DEFAULT, "cold": "false"}
 
@@ -32,7 +32,7 @@ def parse(argv: list[str]) -> dict[str, str]:
             raise DataError(f"argument {a!r}: expected one of {', '.join(f'{k}=' for k in ARGS)}")
         args[key] = value
     if args["path"] is None:
-        raise DataError("missing path=<folder written by python -m src.data.pack>")
+        raise DataError(f"missing path=<folder written by {python()} -m src.data.pack>")
     if args["cold"] not in ("true", "false"):
         raise DataError(f"cold={args['cold']!r}: must be true or false")
     return args

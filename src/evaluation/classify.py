@@ -15,7 +15,7 @@ from sklearn.model_selection import KFold, StratifiedKFold, cross_val_score, tra
 from sklearn.svm import SVC
 from tqdm.auto import tqdm
 
-from src.callbacks.progress import stage
+from src.io.console import stage
 
 C_GRID = (1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0, np.inf)
 MAX_SAMPLES = 10_000

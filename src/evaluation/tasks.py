@@ -1,14 +1,18 @@
 """All downstream tasks of one method on one dataset, as the dataset's `eval` config enables them.
 
-Flat metric keys: cluster/{nmi,silhouette,dbi} (train representations), cluster_test/* (test
-representations), anomaly/{f1,auroc,fpr95}, classify/acc, classify/cv10_acc.
+Flat metric keys (src/evaluation/metrics.py, the schema): cluster/{nmi,silhouette,dbi} (train
+representations), cluster_test/* (test representations), anomaly/{f1,auroc,fpr95},
+classify/acc, classify/cv10_acc. One function per task; evaluate_representations runs those
+the eval config enables (EVAL_DEFAULTS fills the toggles a dataset leaves out).
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from sklearn.decomposition import PCA
@@ -16,24 +20,18 @@ from sklearn.metrics import accuracy_score
 from sklearn.model_selection import KFold
 from threadpoolctl import threadpool_limits
 
-from src.callbacks.progress import stage
 from src.data.series import SeriesSet, class_index, subset
 from src.evaluation import plots
 from src.evaluation.anomaly import detect_anomalies
 from src.evaluation.classify import KERNEL, MAX_ITER, classify
+from src.evaluation.metrics import ANOMALY_KEYS, CLASSIFY_KEY, CV10_KEY, eval_settings
+from src.io.console import stage
 
 log = logging.getLogger(__name__)
 
 TSNE_PNG = "tsne.png"
 ROC_PNG = "anomaly_roc.png"
 CONFUSION_PNG = "confusion_matrix.png"
-
-
-def _enabled(eval_cfg: Mapping, key: str):
-    if key not in eval_cfg:
-        raise KeyError(f"the dataset's eval config has no {key!r} (expected keys: "
-                       "nominal_class, classify, cv10)")
-    return eval_cfg[key]
 
 
 def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
@@ -49,7 +47,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     eval_cfg enables them; return the flat metrics.
 
     z_train (N, L), y_train (N,), z_test (M, L), y_test (M,) int class indices.
-    eval_cfg: {nominal_class: class name or None, classify: bool, cv10: bool}.
+    eval_cfg: {nominal_class: class name or None, classify: bool, cv10: bool}; a toggle left
+    out takes its src.evaluation.metrics.EVAL_DEFAULTS value.
     out_dir: where to write tsne.png, anomaly_roc.png, confusion_matrix.png (None: no files).
     writer: a torch.utils.tensorboard.SummaryWriter for the figures and the embedding projector.
     cluster_dim: if set and z has more columns, clusterability runs on the first cluster_dim
@@ -70,84 +69,121 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
     slower with 2 threads); one thread also makes the numbers independent of the machine.
     """
-    skipped = {} if skipped is None else skipped
-    notes = {} if notes is None else notes
-    with threadpool_limits(limits=1):
-        return _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed,
-                         out_dir if plots else None,
-                         writer if plots else None, step, cluster_dim, skipped, notes,
-                         svm_jobs, svm_max_iter, svm_kernel, who)
-
-
-def _evaluate(z_train, y_train, z_test, y_test, class_names, eval_cfg, seed, out_dir, writer,
-              step, cluster_dim, skipped, notes, svm_jobs, svm_max_iter, svm_kernel, who
-              ) -> dict[str, float]:
-    from src.evaluation.cluster import clusterability
-
+    out = _Outputs(Path(out_dir) if plots and out_dir is not None else None,
+                   writer if plots else None, step, who,
+                   {} if skipped is None else skipped, {} if notes is None else notes)
+    ev = eval_settings(eval_cfg)
     y_train, y_test = np.asarray(y_train), np.asarray(y_test)
     z_train, z_test = np.asarray(z_train), np.asarray(z_test)
-    figures: dict[str, tuple[str, object]] = {}
+    with threadpool_limits(limits=1):
+        metrics = _clusterability(z_train, y_train, z_test, y_test, len(class_names), seed,
+                                  cluster_dim, out)
+        if ev["nominal_class"] is not None:
+            metrics.update(_anomaly(z_train, y_train, z_test, y_test, class_names,
+                                    ev["nominal_class"], out))
+        if ev["classify"]:
+            metrics.update(_classification(z_train, y_train, z_test, y_test, class_names,
+                                           bool(ev["cv10"]), svm_jobs, svm_max_iter,
+                                           svm_kernel, out))
+        if out.drawing:
+            _tsne_and_write(z_train, y_train, z_test, y_test, class_names, seed, out)
+    return metrics
+
+
+@dataclass
+class _Outputs:
+    """Where one scoring's figures go and what it reports beside the metrics: out_dir (the
+    PNGs; None: none), writer (TensorBoard; None: none), its step, the figures' title
+    (`who`), and the skipped ({key: reason}) and notes ({key: caveat}) it fills."""
+
+    out_dir: Path | None
+    writer: Any
+    step: int
+    who: str | None
+    skipped: dict[str, str]
+    notes: dict[str, str]
+    figures: dict[str, tuple[str, object]] = field(default_factory=dict)
+
+    @property
+    def drawing(self) -> bool:
+        return self.out_dir is not None or self.writer is not None
+
+
+def _clusterability(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
+                    y_test: np.ndarray, n_classes: int, seed: int, cluster_dim: int | None,
+                    out: _Outputs) -> dict[str, float]:
+    """cluster/* on train (one GMM component per class present in train) and cluster_test/*
+    on test (one per class of the dataset), after the optional PCA to cluster_dim."""
+    from src.evaluation.cluster import clusterability
+
     metrics: dict[str, float] = {}
     c_train, c_test = _reduce(z_train, z_test, cluster_dim, seed)
     for prefix, z, y, n_clusters in (
             ("cluster", c_train, y_train, len(np.unique(y_train))),
-            ("cluster_test", c_test, y_test, len(class_names))):
+            ("cluster_test", c_test, y_test, n_classes)):
         with stage(f"scoring: {prefix} ({len(y)} series, {n_clusters} clusters)", log):
             scores, undefined = clusterability(z, y, n_clusters=n_clusters, seed=seed)
         metrics.update({f"{prefix}/{k}": v for k, v in scores.items()})
-        skipped.update({f"{prefix}/{k}": v for k, v in undefined.items()})
-
-    nominal = _enabled(eval_cfg, "nominal_class")
-    if nominal is not None:
-        k = class_index(class_names, nominal, "eval.nominal_class")
-        try:
-            with stage(f"scoring: anomaly detection (nominal class {class_names[k]})", log):
-                result = detect_anomalies(z_train, y_train, z_test, y_test, k)
-        except ValueError as e:  # DataError too: one nominal class in test, too few samples
-            _skip(skipped, ANOMALY_KEYS, e)
-        else:
-            metrics.update(result.metrics())
-            if out_dir is not None or writer is not None:
-                figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
-                    result.fpr, result.tpr, result.auroc, result.fpr95,
-                    title=f"Anomaly detection ROC (test), nominal class {class_names[k]}",
-                    who=who))
-
-    if _enabled(eval_cfg, "classify"):
-        cv10 = bool(_enabled(eval_cfg, "cv10"))
-        try:
-            with stage(f"scoring: classification ({len(y_train)} train, {len(y_test)} test "
-                       "series)", log):
-                result = classify(z_train, y_train, z_test, y_test, cv10=cv10,
-                                  n_jobs=svm_jobs, max_iter=svm_max_iter, kernel=svm_kernel)
-        except ValueError as e:  # e.g. fewer series than folds
-            _skip(skipped, ["classify/acc"] + (["classify/cv10_acc"] if cv10 else []), e)
-        else:
-            log.info("SVM: %s", result.info)
-            for key, text in result.notes(svm_max_iter).items():  # skipped / unconverged C
-                notes[key] = text
-                log.warning("%s: %s", key, text)
-            metrics.update(result.metrics())
-            if out_dir is not None or writer is not None:
-                figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
-                    y_test, result.predicted, class_names, who=who))
-
-    if out_dir is not None or writer is not None:
-        try:
-            with stage(f"scoring: t-SNE plot ({len(y_train) + len(y_test)} series)", log):
-                figures["tsne"] = (TSNE_PNG, plots.tsne_figure(
-                    z_train, y_train, z_test, y_test, class_names, seed, who=who))
-        except ValueError as e:  # t-SNE needs more samples than its perplexity
-            log.warning("t-SNE plot skipped: %s", e)
-        with stage(f"scoring: write {len(figures)} figures"
-                   + (" and the embedding projector" if writer is not None else ""), log):
-            _emit(figures, out_dir, writer, step)
-            if writer is not None:
-                plots.log_embedding(writer, z_test, y_test, class_names, step=step)
+        out.skipped.update({f"{prefix}/{k}": v for k, v in undefined.items()})
     return metrics
 
 
-ANOMALY_KEYS = ("anomaly/f1", "anomaly/auroc", "anomaly/fpr95")
+def _anomaly(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray, y_test: np.ndarray,
+             class_names: list[str], nominal: str, out: _Outputs) -> dict[str, float]:
+    """anomaly/* against the nominal class (src.evaluation.anomaly), and its ROC figure."""
+    k = class_index(class_names, nominal, "eval.nominal_class")
+    try:
+        with stage(f"scoring: anomaly detection (nominal class {class_names[k]})", log):
+            result = detect_anomalies(z_train, y_train, z_test, y_test, k)
+    except ValueError as e:  # DataError too: one nominal class in test, too few samples
+        _skip(out.skipped, ANOMALY_KEYS, e)
+        return {}
+    if out.drawing:
+        out.figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
+            result.fpr, result.tpr, result.auroc, result.fpr95,
+            title=f"Anomaly detection ROC (test), nominal class {class_names[k]}", who=out.who))
+    return result.metrics()
+
+
+def _classification(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
+                    y_test: np.ndarray, class_names: list[str], cv10: bool, svm_jobs: int,
+                    svm_max_iter: int, svm_kernel: str, out: _Outputs) -> dict[str, float]:
+    """classify/acc (and classify/cv10_acc) of the RBF SVM protocol, its notes (skipped or
+    unconverged C) and the confusion matrix."""
+    try:
+        with stage(f"scoring: classification ({len(y_train)} train, {len(y_test)} test "
+                   "series)", log):
+            result = classify(z_train, y_train, z_test, y_test, cv10=cv10, n_jobs=svm_jobs,
+                              max_iter=svm_max_iter, kernel=svm_kernel)
+    except ValueError as e:  # e.g. fewer series than folds
+        _skip(out.skipped, [CLASSIFY_KEY] + ([CV10_KEY] if cv10 else []), e)
+        return {}
+    log.info("SVM: %s", result.info)
+    for key, text in result.notes(svm_max_iter).items():  # skipped / unconverged C
+        out.notes[key] = text
+        log.warning("%s: %s", key, text)
+    if out.drawing:
+        out.figures["confusion_matrix"] = (CONFUSION_PNG, plots.confusion_figure(
+            y_test, result.predicted, class_names, who=out.who))
+    return result.metrics()
+
+
+def _tsne_and_write(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray,
+                    y_test: np.ndarray, class_names: list[str], seed: int,
+                    out: _Outputs) -> None:
+    """The t-SNE figure, then every figure to out_dir / the writer, and the embedding
+    projector of the test representations."""
+    try:
+        with stage(f"scoring: t-SNE plot ({len(y_train) + len(y_test)} series)", log):
+            out.figures["tsne"] = (TSNE_PNG, plots.tsne_figure(
+                z_train, y_train, z_test, y_test, class_names, seed, who=out.who))
+    except ValueError as e:  # t-SNE needs more samples than its perplexity
+        log.warning("t-SNE plot skipped: %s", e)
+    with stage(f"scoring: write {len(out.figures)} figures"
+               + (" and the embedding projector" if out.writer is not None else ""), log):
+        _emit(out.figures, out.out_dir, out.writer, out.step)
+        if out.writer is not None:
+            plots.log_embedding(out.writer, z_test, y_test, class_names, step=out.step)
 
 
 def _skip(skipped: dict[str, str], keys, error: Exception) -> None:
@@ -166,12 +202,13 @@ def evaluate_predictor(predictor, train: SeriesSet, test: SeriesSet, eval_cfg: M
     train + test in that order. who: the confusion matrix's title (plots.who_line).
     """
     metrics: dict[str, float] = {}
-    if not _enabled(eval_cfg, "classify"):
+    ev = eval_settings(eval_cfg)
+    if not ev["classify"]:
         return metrics
     with stage(f"scoring: predict {len(test)} test series", log):
         predicted = predictor.predict(test)
-    metrics["classify/acc"] = float(accuracy_score(test.labels, predicted))
-    if _enabled(eval_cfg, "cv10"):
+    metrics[CLASSIFY_KEY] = float(accuracy_score(test.labels, predicted))
+    if ev["cv10"]:
         both = SeriesSet(train.series + test.series, np.concatenate([train.labels, test.labels]),
                          train.class_names, source=f"{train.source} + {test.source}")
         scores = []
@@ -180,7 +217,7 @@ def evaluate_predictor(predictor, train: SeriesSet, test: SeriesSet, eval_cfg: M
                 fold = predictor.clone().fit(subset(both, fit_idx))
                 part = subset(both, score_idx)
                 scores.append(accuracy_score(part.labels, fold.predict(part)))
-        metrics["classify/cv10_acc"] = float(np.mean(scores))
+        metrics[CV10_KEY] = float(np.mean(scores))
     if out_dir is not None or writer is not None:
         fig = plots.confusion_figure(test.labels, predicted, test.class_names, who=who)
         _emit({"confusion_matrix": (CONFUSION_PNG, fig)}, out_dir, writer, step)

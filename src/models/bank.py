@@ -14,7 +14,7 @@ import logging
 import torch
 from torch import Tensor, nn
 
-from src import hardware
+from src.machine import hardware
 
 # How the NN bank is filled (model.bank.mode; docs/fidelity.md): the train set re-encoded at
 # each epoch end, positive crops written batch by batch (the reference), or the crops of the

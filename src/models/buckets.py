@@ -15,7 +15,7 @@ from torch import Tensor, nn
 
 # Cost of one extra encoder call, in padded row-steps: a rough CPU figure that stops
 # bucketing from splitting small batches for no gain. 1024 was measured against 2048 on the
-# four src.bench shapes (docs/performance.md, 2026-12-17): JapaneseVowels steps 10 % faster,
+# four src.benchmarks.step shapes (docs/performance.md, 2026-12-17): JapaneseVowels steps 10 % faster,
 # the others within noise.
 CALL_COST = 1024
 

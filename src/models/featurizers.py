@@ -12,24 +12,13 @@ import warnings
 
 import numpy as np
 
-from src.callbacks.progress import stage
 from src.data.series import DataError, SeriesSet
+from src.data.transforms import resample
+from src.io.console import stage
 
 # series per step of MiniRocket's transform bar (transforms are per series: chunking does
 # not change a value)
 TRANSFORM_CHUNK = 256
-
-
-def resample(x: np.ndarray, length: int) -> np.ndarray:
-    """(T, C) -> (length, C) by linear interpolation on a common [0, 1] time axis."""
-    t = x.shape[0]
-    if t == length:
-        return x
-    if t == 1:
-        return np.repeat(x, length, axis=0)
-    old, new = np.linspace(0.0, 1.0, t), np.linspace(0.0, 1.0, length)
-    return np.stack([np.interp(new, old, x[:, c]) for c in range(x.shape[1])], axis=1
-                    ).astype(x.dtype)
 
 
 class RawFeatures:
@@ -102,7 +91,7 @@ class MiniRocketFeatures:
 
     def transform(self, s: SeriesSet) -> np.ndarray:
         """(N, D) float32 features, TRANSFORM_CHUNK series per step of a bar (a terminal
-        only) between a start and an end line (src.callbacks.progress.stage)."""
+        only) between a start and an end line (src.io.console.stage)."""
         from tqdm.auto import tqdm
 
         x = self._array(s)

@@ -10,10 +10,10 @@ proceed as for any folder. A clean release empties the file, so a non-empty lock
 nobody holds is the mark of a run that did not end.
 
 The lock file itself is never deleted (deleting it would let two processes lock two
-different files of the same name). It is not evidence of a run (src.run_folder.EVIDENCE):
+different files of the same name). It is not evidence of a run (src.run.guard.EVIDENCE):
 a fresh run into a folder that holds only a stale lock is as welcome as into an empty one.
 
-Within one process a claim is re-entrant (the Hydra callback src.run_folder.RunFolderGuard
+Within one process a claim is re-entrant (the Hydra callback src.run.guard.RunFolderGuard
 claims before Hydra writes `.hydra/`, and src.train.run claims again for in-process callers).
 The other ranks of a DDP run (LOCAL_RANK or NODE_RANK set and not 0) share their rank 0's
 claim and do not lock.
@@ -31,7 +31,7 @@ from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 
-from src.runs import RunError
+from src.run.load import RunError
 
 LOCK_FILE = ".run.lock"
 # How long a refused claim waits for the owner to have written its pid (it locks first).

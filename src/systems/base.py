@@ -4,7 +4,7 @@ A subclass sets up its own modules after `super().__init__(encoder, loss, optimi
 implements `compute_loss(views) -> scalar`; the base gives forward (the encoder's instance
 representations), the training step (loss, finite check, `train/loss`) and the optimiser.
 Data-dependent constructor arguments are declared in `data_args` (e.g. ("n_train",)) and
-given by src.build.build_system; everything else comes from the system's config.
+given by src.run.build.build_system; everything else comes from the system's config.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ import lightning as L
 import torch
 from torch import Tensor, nn
 
-from src.systems.checks import require_finite
+from src.systems.finite_loss import require_finite
+from src.systems.memory_budget import check_memory
 
 # What build_system can give a system besides encoder, loss and optimizer.
 DATA_ARGS = ("n_train",)
@@ -50,6 +51,13 @@ class RepresentationSystem(L.LightningModule):
     def compute_loss(self, views: Any) -> Tensor:
         """The method's loss on one batch of views (scalar)."""
         raise NotImplementedError(f"{type(self).__name__} must implement compute_loss")
+
+    def setup(self, stage: str) -> None:
+        """Before fit: refuse a training step that cannot fit in memory (after the
+        datamodule's own setup, which Lightning calls first)."""
+        datamodule = getattr(self._trainer, "datamodule", None) if self._trainer else None
+        if stage == "fit" and hasattr(datamodule, "train_set"):
+            check_memory(datamodule, self)
 
     def on_fit_start(self) -> None:
         """Under DDP: the gradient of a weight with a size-1 dimension (the residual's 1x1

@@ -24,6 +24,7 @@ memory.current when lower), less RESERVE.
 from __future__ import annotations
 
 import copy
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,8 @@ from torch import Tensor, nn
 from src.data.series import ConfigError, SeriesSet
 from src.models.buckets import plan_buckets
 from src.sampling.views import GATHER_ROW_STEPS
+
+log = logging.getLogger(__name__)
 
 BUDGET_ENV = "TSREP_MEMORY_BUDGET_GB"
 # A step's peak over the activations autograd saves (the gradients of the backward pass;
@@ -230,3 +233,24 @@ def _fix(train: SeriesSet, batch_size: int, sampler, encoder: nn.Module, length_
             return f"set dataset.batch_size={b} (about {_gib(est.total)})"
     return ("no model.encoder.chunk_steps or dataset.batch_size (down to 2) fits: free memory, "
             f"raise {BUDGET_ENV}, or cut the longest series into shorter ones")
+
+
+def check_memory(datamodule, system: nn.Module) -> None:
+    """check_training_memory of the worst training step of `system` (its encoder and length
+    buckets) on `datamodule`'s train set, batch size and view sampler; once per system.
+
+    Raises ConfigError (one line: the estimate and the option that fixes it) when the step
+    cannot fit. The system's setup calls it when Trainer.fit starts; a caller that writes
+    files before fit (src.train) calls it first, so that a refused run leaves nothing behind."""
+    encoder = getattr(system, "encoder", None)
+    if getattr(system, "_memory_checked", False) or not isinstance(encoder, nn.Module):
+        return
+    system._memory_checked = True
+    try:
+        est = check_training_memory(datamodule.train_set, datamodule.batch_size,
+                                    datamodule.view_sampler, encoder,
+                                    int(getattr(system, "length_buckets", 1)))
+    except (RuntimeError, TypeError, NotImplementedError) as e:  # the probe cannot run
+        log.info("training memory not estimated: %s", e)
+        return
+    log.info("training memory, worst step: about %s", est.describe())

@@ -9,13 +9,13 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
-from src.callbacks.train_reps import gather_rows
 from src.data.sampling_order import step_generator
 from src.models.bank import BANK_MODES, NNBank
 from src.models.buckets import encode_bucketed
 from src.sampling.views import TripletViews
 from src.systems.base import RepresentationSystem
-from src.systems.checks import require_finite
+from src.systems.finite_loss import require_finite
+from src.systems.gather import gather_rows
 
 log = logging.getLogger(__name__)
 

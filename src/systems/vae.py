@@ -10,7 +10,7 @@ from torch import Tensor, nn
 from src.data.batch import SeriesBatch
 from src.losses.vae import kl_divergence, reconstruction_error
 from src.systems.base import RepresentationSystem
-from src.systems.checks import require_finite
+from src.systems.finite_loss import require_finite
 
 
 class VAESystem(RepresentationSystem):

@@ -224,7 +224,7 @@ def _clash_folder(ctx: Ctx) -> Path:
 
 
 def _load(root: Path, **kw: Any) -> Any:
-    from src.data.custom import load_folder
+    from src.data.series_files import load_folder
 
     return load_folder(root, **{"test_fraction": 0.34, **kw})
 
@@ -240,7 +240,7 @@ def _csv_with(text: str, name: str = "normal/s1.csv"):
 
 
 def _load_npz(path: Path) -> Any:
-    from src.data.custom import load_npz
+    from src.data.series_files import load_npz
 
     return load_npz(path, test_fraction=0.5)
 

@@ -355,7 +355,7 @@ def _archive_loaded(ctx: Ctx, s: Any) -> None:
 
 
 def _load_folder(**kw: Any) -> Callable[[Path], Any]:
-    from src.data.custom import load_folder
+    from src.data.series_files import load_folder
 
     return lambda root: load_folder(root, **kw)
 
@@ -466,13 +466,13 @@ def _missing() -> type[BaseException]:
 
 
 def _run_error() -> type[BaseException]:
-    from src.runs import RunError
+    from src.run.load import RunError
 
     return RunError
 
 
 def _checkpoint_error() -> type[BaseException]:
-    from src.runs import CheckpointError
+    from src.run.load import CheckpointError
 
     return CheckpointError
 

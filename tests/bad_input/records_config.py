@@ -326,8 +326,8 @@ CASES += _cfg_rows()
 # ---- end config, export, api
 
 # ---- records and report
-# Rows rec-*: the data a run read is part of its record (src.records.data_identity) and
-# src.report keeps different data in different rows; a runs.jsonl never hides the run
+# Rows rec-*: the data a run read is part of its record (src.experiments.records.data_identity) and
+# src.experiments.report keeps different data in different rows; a runs.jsonl never hides the run
 # folders beside it; an unreadable metrics.json is named, never a row.
 
 _REC_PAIR: dict[str, object] = {}
@@ -440,7 +440,7 @@ def _rec_moved_pooled(ctx, _) -> None:
 
 
 def _rec_export(ctx):
-    from src import records, report
+    from src.experiments import records, report
 
     def go():
         pair = _rec_pair(ctx)
@@ -454,7 +454,7 @@ def _rec_export(ctx):
 
 
 def _rec_exported(ctx, result) -> None:
-    from src import records
+    from src.experiments import records
 
     first, again, rows = result
     assert len(first.written) == 2 and again.written == [] and len(again.present) == 2
@@ -476,7 +476,7 @@ def _rec_boreal_roots(ctx):
     import shutil
     from types import SimpleNamespace
 
-    from src.records import data_identity
+    from src.experiments.records import data_identity
     from tests.bad_input.kit import boreal
     from tests.conftest import compose_cfg
 
@@ -508,7 +508,7 @@ def _rec_beside(ctx):
     import json
     import shutil
 
-    from src import records
+    from src.experiments import records
 
     camp = ctx.tmp / "camp"
     for name, seed, nmi in (("r0", 0, 0.5), ("r1", 1, 0.7)):
@@ -524,13 +524,13 @@ def _rec_beside(ctx):
 def _rec_beside_checked(ctx, _) -> None:
     import shlex
 
-    from src import records, report
+    from src.experiments import records, report
 
     camp = ctx.tmp / "camp"
     table = _rec_table(camp)
     assert list(table["runs"]) == [1] and table["cluster/nmi mean"][0] == 0.5
     text = (camp / "report.md").read_text()
-    hint = text.split("`python -m src.records ")[1].split("`")[0]
+    hint = text.split("python -m src.records ")[1].split("`")[0]
     records.main(shlex.split(hint))  # the command the warning gives
     rows = report.report(camp)
     assert len(rows) == 1 and sorted(r.metrics["seed"] for r in rows[0].runs) == [0, 1]

@@ -36,8 +36,8 @@ def store(ctx: Ctx, edit: Callable[[Path], Any] | None = None,
           name: str = "store") -> Path:
     """A packed store (12 train, 6 test series, ragged, 2 channels, labelled with `classes`)
     written by src.data.pack's write_store, then edit(store). constant: channel 1 is 2.5."""
-    from src.data.pack import SplitSource, write_store
     from src.data.series import SeriesSet
+    from src.data.store_writer import SplitSource, write_store
 
     def split(n: int, seed: int) -> SplitSource:
         series = _series(n, seed)
@@ -245,7 +245,7 @@ def _leftovers(ctx: Ctx) -> Callable[[], Path]:
     process's; another machine's), then a pack of `store`."""
     import os
 
-    from src.data.pack import HOST
+    from src.data.store_writer import HOST
 
     dead = _dead_pid()
     names = {"dead_legacy": f".store.partial-{dead}", "dead_here": f".store.partial-{dead}@{HOST}",
@@ -268,7 +268,7 @@ def _dead_partials_removed(ctx: Ctx, path: Path) -> None:
 
 
 def _pack_labels(ctx: Ctx) -> Callable[[], Any]:
-    from src.data.pack import SplitSource, write_store
+    from src.data.store_writer import SplitSource, write_store
 
     series = _series(6, 0)
     src = SplitSource(np.array([len(x) for x in series]), lambda: iter(series),
@@ -283,7 +283,7 @@ def _nothing_written(ctx: Ctx, _: Any) -> None:
 
 # ---------------------------------------------------------------- the rows
 
-REPACK = "pack the data again (python -m src.data.pack <its dataset overrides> output="
+REPACK = "python -m src.data.pack <its dataset overrides> output="
 STATS_NOT_DATA = ("are constant", "lower lr", "Traceback", "broadcast")
 
 CASES: list[Case] = [

@@ -22,8 +22,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 from src.run import lock as run_lock
-from src.run_dir import RunDir
-from src.runs import RunError
+from src.run.layout import RunDir
+from src.run.load import RunError
 
 # What a run writes into its folder (train.py, src.evaluate), besides Hydra's .hydra/ and log;
 # EVIDENCE: what shows that a run trained or was scored there (run_config.yaml alone is left

@@ -11,8 +11,6 @@ from pathlib import Path
 from typing import Any
 
 CHECKPOINT = "last.ckpt"
-# The configuration folder of the package (Hydra's config_path in src.train is "../conf").
-CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 @dataclass(frozen=True)

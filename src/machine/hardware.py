@@ -3,7 +3,7 @@ and the training precision `trainer.precision=auto` picks from them.
 
 A speed figure means little without the CPU it was measured on (the same step is 3x faster
 on an AVX-512 + AMX machine than on an AVX2 one, and bf16 is 1.5x faster there but 4-11x
-slower on AVX2: docs/performance.md), so src.bench prints `cpu_info()` and every run's
+slower on AVX2: docs/performance.md), so src.benchmarks.step prints `cpu_info()` and every run's
 environment.json keeps it.
 """
 

@@ -18,19 +18,20 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from src.build import build_datamodule
-from src.callbacks.progress import stage
 from src.data.series import SeriesSet, Splits
+from src.evaluation.extra_metrics import score_extra
+from src.evaluation.metrics import BASE_KEYS, required_keys
 from src.evaluation.plots import who_line
 from src.evaluation.tasks import evaluate_predictor, evaluate_representations
-from src.io import write_json_atomic
-from src.kinds import FEATURIZER, LEARNED, PREDICTOR, is_learned, model_kind
-from src.represent import encode_set
-from src.run_dir import RunDir
-from src.runs import load_config, load_run, read_metrics
-from src.sweep import BASE_KEYS, required_keys
+from src.io.console import stage
+from src.io.files import write_json_atomic
+from src.models.kinds import FEATURIZER, LEARNED, PREDICTOR, is_learned, model_kind
+from src.models.represent import encode_set
+from src.run.build import build_datamodule
+from src.run.layout import RunDir
+from src.run.load import load_config, load_run, read_metrics
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,7 @@ def represent(representer: Any, s: SeriesSet, batch_size: int, kind: str = LEARN
               ) -> np.ndarray:
     """(N, L) representations of s: a featurizer's transform (kind featurizer), else the
     `encoder` of a trained system, or an encoder itself (kind learned), through
-    src.represent.encode_set."""
+    src.models.represent.encode_set."""
     if kind == FEATURIZER:
         return np.asarray(representer.transform(s))
     if kind != LEARNED:
@@ -60,14 +61,14 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     "steps" when present, else 0. metrics.json gets `eval_time_s` (encoding + every task) and
     `metric_notes` ({metric: caveat}, e.g. SVM fits stopped at `eval.svm_max_iter`).
     """
-    from src.loggers import evaluation_writer
+    from src.run.loggers import evaluation_writer
 
     run_dir = Path(run_dir)
     train, test = splits.train, splits.test
     metrics_path = RunDir(run_dir).metrics
     previous = read_metrics(metrics_path)  # before the work: a corrupt file fails at once
     step = int(previous.get("steps") or 0)
-    eval_cfg = cfg.dataset.eval
+    eval_cfg = cfg.dataset.get("eval") or {}
     skipped: dict[str, str] = {}
     notes: dict[str, str] = {}
     metrics: dict[str, Any] = {}
@@ -92,14 +93,20 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
                                              who=who)
             else:
                 batch = int(cfg.dataset.get("eval_batch_size") or cfg.dataset.batch_size)
+                z_train = represent(representer, train, batch, kind)
+                z_test = represent(representer, test, batch, kind)
                 metrics = evaluate_representations(
-                    represent(representer, train, batch, kind), train.labels,
-                    represent(representer, test, batch, kind), test.labels, train.class_names,
+                    z_train, train.labels, z_test, test.labels, train.class_names,
                     eval_cfg, seed=int(cfg.seed), out_dir=run_dir, writer=writer, step=step,
                     cluster_dim=cfg.model.get("cluster_dim"), skipped=skipped, notes=notes,
                     who=who, **svm_settings(cfg))
+                metrics.update(score_extra(extra_metrics(cfg), z_train, train.labels, z_test,
+                                           test.labels, train.class_names, skipped))
+            # the cluster/* points extend the per-epoch curves of the Clusterability callback;
+            # every other number reaches TensorBoard as a one-point final/<key>
+            # (src.run.loggers.log_final), so Time Series opens on the curves
             for key, value in metrics.items() if writer is not None else ():
-                if value is not None and np.isfinite(value):
+                if key.startswith("cluster/") and value is not None and np.isfinite(value):
                     writer.add_scalar(key, value, step)
         finally:
             if writer is not None:
@@ -107,6 +114,14 @@ def evaluate_after_train(cfg: DictConfig, representer, splits: Splits, run_dir: 
     metrics["eval_time_s"] = round(time.perf_counter() - start, 3)
     log.info("scoring: done in %.1f s", metrics["eval_time_s"])
     return merge_metrics(metrics_path, metrics, skipped, notes)
+
+
+def extra_metrics(cfg: DictConfig) -> dict[str, Any]:
+    """The functions of `eval.metrics` ({prefix: fn}; src.evaluation.extra_metrics)."""
+    from hydra.utils import instantiate
+
+    node = OmegaConf.select(cfg, "eval.metrics") or {}
+    return {str(prefix): instantiate(fn) for prefix, fn in node.items()}
 
 
 def svm_settings(cfg: DictConfig) -> dict[str, int | bool | str]:
@@ -117,7 +132,7 @@ def svm_settings(cfg: DictConfig) -> dict[str, int | bool | str]:
     from src.evaluation.classify import KERNEL, MAX_ITER
 
     ev = cfg.get("eval") or {}
-    # null threads: the count src.threads chose for this process (set before scoring)
+    # null threads: the count src.machine.threads chose for this process (set before scoring)
     jobs = ev.get("svm_jobs") or cfg.get("threads") or torch.get_num_threads() or 1
     return {"svm_jobs": int(jobs), "svm_max_iter": int(ev.get("svm_max_iter") or MAX_ITER),
             "svm_kernel": str(ev.get("svm_kernel") or KERNEL),
@@ -152,8 +167,8 @@ def evaluate_run(run_dir: str | Path, cfg: DictConfig | None = None, system=None
                  datamodule=None) -> dict[str, Any]:
     """Score the run in run_dir; return its merged metrics.json object.
 
-    Without cfg/system/datamodule, everything is loaded from the run folder (src.runs.load_run).
-    A featurizer or predictor model (src.kinds; `model.featurizer` in the config) is refit on the train set, which is
+    Without cfg/system/datamodule, everything is loaded from the run folder (src.run.load.load_run).
+    A featurizer or predictor model (src.models.kinds; `model.featurizer` in the config) is refit on the train set, which is
     deterministic, so a rerun gives the same numbers.
     """
     run_dir = Path(run_dir)

@@ -1,10 +1,10 @@
-"""Memory benchmark of long series: `python -m src.bench_memory [--lengths 1e3,1e4,1e5,1e6]`.
+"""Memory benchmark of long series: `python -m src.bench --memory [--lengths 1e3,1e4,1e5,1e6]`.
 
 Per length T, in a fresh process (so that its peak RSS is this length's): an npz of six train
 series (one of T steps, five of 1,000; 6 channels, random walks) and six test series of 500
 steps, set up by the real DataModule (dataset=npz, TS-Rep defaults: the paper's encoder,
 batch 16 -> 6, online bank), `--steps` training steps of a Lightning Trainer (which runs the
-src.systems.memory_budget check first), then the train and test sets encoded (src.represent). Prints
+src.systems.memory_budget check first), then the train and test sets encoded (src.models.represent). Prints
 the peak RSS (VmHWM) after setup, after training and after encoding, the step time, and
 src.systems.memory_budget's estimate of the worst step, as a markdown table (docs/performance.md,
 "Memory on long series").
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from src.bench_scale import vm_hwm_mb
+from src.benchmarks.scale import vm_hwm_mb
 
 SHORT, TEST_STEPS, CHANNELS = 1000, 500, 6
 
@@ -48,15 +48,15 @@ def measure(length: int, steps: int, overrides: list[str]) -> dict[str, Any]:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from src.build import build_datamodule, build_system, quiet_lightning
-    from src.represent import encode_set
+    from src.models.represent import encode_set
+    from src.run.build import build_datamodule, build_system, quiet_lightning
     from src.systems.memory_budget import estimate_training
 
     torch.set_num_threads(1)
     quiet_lightning()
     with tempfile.TemporaryDirectory() as tmp:
         train, test = write_data(Path(tmp), length)
-        conf = Path(__file__).resolve().parents[1] / "conf"
+        from src.io.paths import CONF as conf
         with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
             cfg = compose("config", overrides=["dataset=npz", f"dataset.path={train}",
                                                f"dataset.test_path={test}", "threads=1",
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     rows = []
     for length in (int(float(x)) for x in args.lengths.split(",")):
-        res = subprocess.run([sys.executable, "-m", "src.bench_memory", "--one", str(length),
+        res = subprocess.run([sys.executable, "-m", "src.bench", "--memory", "--one", str(length),
                               "--steps", str(args.steps), *args.overrides],
                              capture_output=True, text=True)
         if res.returncode != 0:
@@ -114,7 +114,3 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), flush=True)
     print(table(rows))
-
-
-if __name__ == "__main__":
-    main()

@@ -6,7 +6,7 @@ in a fresh process (so that its peak RSS is this size's): the time to draw a bat
 standardise, cut the views: 100 batches, no model), a short TS-Rep training run on
 `dataset=packed` with the paper's encoder (the real DataModule, view sampler, online bank
 and Lightning loop; median step time after a warm-up), the peak RSS of that run (VmHWM),
-train-set encoding series/s (src.represent.encode_set over a random sample of the store,
+train-set encoding series/s (src.models.represent.encode_set over a random sample of the store,
 read lazily), the epoch-bank refresh time (the whole train set encoded and written into the
 NN bank: measured at N <= --full-refresh, else N / the encoding rate + the measured table
 write), and the exact L1 search of one batch of queries in an N-row bank (faiss, as
@@ -62,7 +62,7 @@ def write_synthetic(path: Path, n: int, seed: int = 0, block: int = 10_000) -> f
 
     Series of class k: N(0, 1) noise plus a sine of period 10 (k + 1) steps in channel k % 6,
     written in blocks of `block` series (bounded memory)."""
-    from src.data.pack import SplitSource, write_store
+    from src.data.store_writer import SplitSource, write_store
 
     t = np.arange(STEPS)
     waves = np.stack([np.sin(2 * np.pi * t / (10 * (k + 1))) for k in range(CLASSES)])
@@ -93,7 +93,7 @@ def write_synthetic(path: Path, n: int, seed: int = 0, block: int = 10_000) -> f
 def _cfg(store: Path, steps: int, batch: int, threads: int):
     from hydra import compose, initialize_config_dir
 
-    from src.run_dir import CONF
+    from src.io.paths import CONF
 
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return compose(config_name="config", overrides=[
@@ -123,8 +123,8 @@ def run_one(store: Path, mode: str, steps: int, warmup: int, batch: int, threads
     import lightning as L
     import torch
 
-    from src.build import build_datamodule, build_system, quiet_lightning, seed_run
-    from src.represent import encode_set
+    from src.models.represent import encode_set
+    from src.run.build import build_datamodule, build_system, quiet_lightning, seed_run
 
     quiet_lightning()
     warnings.filterwarnings("ignore", message=".*nearest-neighbour positive starts.*")
@@ -262,7 +262,7 @@ def main(argv: list[str] | None = None) -> None:
                                  args.batch_size, args.threads, args.sample,
                                  int(args.full_refresh))))
         return
-    from src.hardware import cpu_info
+    from src.machine.hardware import cpu_info
 
     sizes = sorted(parse_sizes(args.sizes))
     root = Path(args.dir) if args.dir else Path(tempfile.mkdtemp(prefix="tsrep_scale_"))
@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> None:
         modes = ["memory", "packed"] * args.repeats if i == 0 else ["packed"]
         best: dict[str, dict[str, Any]] = {}
         for mode in modes:
-            cmd = [sys.executable, "-m", "src.bench_scale", "--one", str(store), mode,
+            cmd = [sys.executable, "-m", "src.bench", "--scale", "--one", str(store), mode,
                    "--steps", str(args.steps), "--warmup", str(args.warmup),
                    "--batch-size", str(args.batch_size), "--threads", str(args.threads),
                    "--sample", str(args.sample), "--full-refresh", str(args.full_refresh)]
@@ -315,7 +315,3 @@ def main(argv: list[str] | None = None) -> None:
     out.write_text(json.dumps({"machine": machine, "threads": args.threads,
                                "rows": rows}, indent=2) + "\n")
     print(f"-> {out}")
-
-
-if __name__ == "__main__":
-    main()

@@ -1,7 +1,7 @@
 """The kind of a model, declared by `model.kind` in its config, and what each kind offers.
 
     learned     a LightningModule trained on views (TS-Rep and the baselines): its `encoder`
-                gives representations (src.represent.encode_set).
+                gives representations (src.models.represent.encode_set).
     featurizer  fitted in one pass on the train set: `fit(SeriesSet) -> self`,
                 `transform(SeriesSet) -> (N, L)` (raw values, MiniRocket).
     predictor   fitted in one pass: `fit`, `predict(SeriesSet) -> (N,)` labels and `clone()`

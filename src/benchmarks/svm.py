@@ -1,8 +1,8 @@
 """Time the SVM protocol (grid of 50 fits + refit + predict) with the kernel matrix
 precomputed against libsvm forming each kernel value, and check they agree.
 
-    python -m src.bench_svm                       # n = 1000 and 4000 fit, L = 320 and 9996
-    python -m src.bench_svm --sizes 2000 --dims 9996 --kernels precomputed
+    python -m src.bench --svm                       # n = 1000 and 4000 fit, L = 320 and 9996
+    python -m src.bench --svm --sizes 2000 --dims 9996 --kernels precomputed
 
 Data: Gaussian blobs (9 classes, overlapping) of the given sizes; one BLAS thread, as the
 scoring runs. Prints seconds per kernel, the chosen C and whether the test predictions agree.
@@ -18,7 +18,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from src.evaluation.classify import KERNELS, fit_svm
-from src.hardware import cpu_model
+from src.machine.hardware import cpu_model
 
 
 def blobs(n: int, dim: int, seed: int, classes: int = 9) -> tuple[np.ndarray, np.ndarray]:
@@ -63,7 +63,3 @@ def main(argv: list[str] | None = None) -> None:
             for r in bench(n, dim, args.kernels.split(",")):
                 print(f"| {r['n']} | {r['dim']} | {r['kernel']} | {r['seconds']} | {r['C']:g} "
                       f"| {r['acc']} | {'yes' if r['agree'] else 'NO'} |", flush=True)
-
-
-if __name__ == "__main__":
-    main()

@@ -22,7 +22,8 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from src.data.series import ConfigError, DataError, Splits, resolve_class  # noqa: F401 (re-exported)
-from src.kinds import is_learned
+from src.evaluation.metrics import eval_settings
+from src.models.kinds import is_learned
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ _FRAC = "a fraction of the shortest series"
 RANGES: dict[str, Range] = {
     "seed": Range(True, 0, why="the seed of every random draw", trained_only=False),
     "threads": Range(True, 1, why="torch intra-op threads; null: the cores free of other "
-                     "processes (src.threads)",
+                     "processes (src.machine.threads)",
                      allow_none=True, trained_only=False),
     "dataset.eval_batch_size": Range(True, 1, why="series per encoding batch",
                                      trained_only=False),
@@ -166,7 +167,7 @@ def check_sampler(cfg: DictConfig) -> None:
     message when its constructor refuses the values (the one definition of its bounds)."""
     from hydra.errors import InstantiationException
 
-    from src.build import build_sampler
+    from src.run.build import build_sampler
 
     try:
         build_sampler(cfg)
@@ -181,7 +182,7 @@ def check_sampler(cfg: DictConfig) -> None:
 
 
 def trains(cfg: DictConfig) -> bool:
-    """Whether the model is trained by Lightning (src.kinds: kind learned)."""
+    """Whether the model is trained by Lightning (src.models.kinds: kind learned)."""
     return is_learned(cfg)
 
 
@@ -235,7 +236,7 @@ def crop_warning(sampler: Any, train: Any) -> str | None:
 
 def check_crops(cfg: DictConfig, train: Any) -> None:
     """Warn (crop_warning) when the model's crop fractions clamp to 1 step on `train`."""
-    from src.build import build_sampler
+    from src.run.build import build_sampler
 
     if not trains(cfg):
         return
@@ -249,7 +250,7 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
     classes that only the test set has. Returns the notes to print: what will be skipped
     for unlabelled data."""
     train, test = splits.train, splits.test
-    ev = cfg.dataset.eval
+    ev = eval_settings(cfg.dataset.get("eval"))
     if trains(cfg) and len(train) < 2:
         raise ConfigError(f"{train.source}: {len(train)} train series; training needs at least 2 "
                           "(negatives come from the other series of a batch)")
@@ -260,7 +261,7 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
             return []
         if ev.get("nominal_class") is not None:
             raise ConfigError(f"{train.source}: the data is unlabelled, so "
-                              f"dataset.eval.nominal_class={ev.nominal_class!r} cannot be used; "
+                              f"dataset.eval.nominal_class={ev['nominal_class']!r} cannot be used; "
                               "set dataset.eval.nominal_class=null")
         if not trains(cfg):
             raise ConfigError(f"{train.source}: model={cfg.model.name} is scored on labelled data "
@@ -277,7 +278,7 @@ def check_data(cfg: DictConfig, splits: Splits) -> list[str]:
             "clusterability, anomaly detection and classification need two or more. To train "
             "on it anyway, set dataset.labels=null (or eval.after_train=false)")
     if ev.get("nominal_class") is not None:
-        resolve_class(train, ev.nominal_class)  # DataError listing the classes
+        resolve_class(train, ev["nominal_class"])  # DataError listing the classes
     test_only = sorted(set(np.unique(test.labels).tolist()) - set(present.tolist()))
     if test_only:
         names = [train.class_names[i] for i in test_only]

@@ -6,7 +6,7 @@ import lightning as L
 import torch
 from torch import Tensor
 
-from src import hardware
+from src.machine import hardware
 
 
 def require_finite(loss: Tensor, system: L.LightningModule) -> None:

@@ -22,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from src.search import (
+from src.experiments.search import (
     BEST_CONFIG,
     BEST_OVERRIDES,
     OPTUNA_RESULTS,
@@ -31,6 +31,7 @@ from src.search import (
     best_trial,
     read_trials,
 )
+from src.io.commands import python
 
 REPORT_MD = "search_report.md"
 REPORT_CSV = "search_report.csv"
@@ -172,7 +173,7 @@ def plot(trials: list[Trial], folder: Path) -> list[Path]:
 
 def search_report(folder: str | Path) -> str:
     """Write search_report.md / .csv and the two plots into a search folder; return the
-    markdown. Raises SearchError (src.search) when no trial has a value."""
+    markdown. Raises SearchError (src.experiments.search) when no trial has a value."""
     folder = Path(folder)
     trials = read_trials(folder)
     best = best_trial(trials)
@@ -183,7 +184,7 @@ def search_report(folder: str | Path) -> str:
              f"**Best: trial {best.number}, {best.objective} = {best.value:.4g}**", ""]
     lines += [f"- {k} = {_fmt(v)}" for k, v in best.params.items()]
     lines += ["", "Ready to run (trains on all of train, scored on test):", "", "```bash",
-              "python -m src.train " + " ".join(best_overrides(best)), "```", ""]
+              f"{python()} -m src.train " + " ".join(best_overrides(best)), "```", ""]
     summary = folder / BEST_CONFIG
     final = yaml.safe_load(summary.read_text()).get("final") if summary.is_file() else None
     if final:
@@ -212,8 +213,8 @@ def search_report(folder: str | Path) -> str:
 
 
 def main(folder: str | Path) -> None:
-    """For src.report's command line: print the search report of folder."""
-    from src.search import SearchError
+    """For src.experiments.report's command line: print the search report of folder."""
+    from src.experiments.search import SearchError
 
     try:
         md = search_report(folder)

@@ -14,9 +14,9 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from src.build import build_datamodule, build_system
 from src.data.datamodule import SeriesDataModule
-from src.run_dir import CHECKPOINT, RunDir
+from src.run.build import build_datamodule, build_system
+from src.run.layout import CHECKPOINT, RunDir
 
 
 class RunError(FileNotFoundError):

@@ -1,7 +1,7 @@
 """Build what a run is made of from its config, and fit it: the one training path.
 
-The lower layer of the package: src.train (the command line), src.runs (reloading a run),
-src.scoring and the Python API (TSRep.fit) build and fit through these functions only.
+The lower layer of the package: src.train (the command line), src.run.load (reloading a run),
+src.run.scoring and the Python API (TSRep.fit) build and fit through these functions only.
 
     seed_run(cfg)                       seeds and thread count
     build_datamodule(cfg[, loader])     SeriesDataModule, set up (data read, standardised)
@@ -27,7 +27,7 @@ from src.data.datamodule import SeriesDataModule
 from src.data.series import Splits
 from src.data.transforms import with_length
 from src.data.val_split import with_validation
-from src.hardware import FP32, resolve_precision
+from src.machine.hardware import FP32, resolve_precision
 from src.systems.base import RepresentationSystem
 
 
@@ -92,7 +92,7 @@ def build_system(cfg: DictConfig, dm: SeriesDataModule) -> RepresentationSystem:
 def _built(key: str, make: Callable[[], Any]) -> Any:
     """make(); a constructor's refusal (Hydra's InstantiationException, or the ValueError or
     TypeError of a class called directly) as ConfigError naming the config node and the
-    innermost cause, in one line: a value no check of src.checks foresaw."""
+    innermost cause, in one line: a value no check of src.run.config_checks foresaw."""
     from hydra.errors import InstantiationException
 
     from src.data.series import ConfigError
@@ -136,7 +136,7 @@ def fit(cfg: DictConfig, system: L.LightningModule, dm: SeriesDataModule,
         ckpt_path: str | Path | None = None, **trainer_args: Any) -> L.Trainer:
     """Fit `system` on `dm` with the Trainer of conf/trainer/ (plus trainer_args); resume
     from ckpt_path when given, loaded with weights_only=True. `trainer.precision=auto` /
-    `auto-bf16` are resolved by src.hardware.resolve_precision (auto: 32-true; auto-bf16:
+    `auto-bf16` are resolved by src.machine.hardware.resolve_precision (auto: 32-true; auto-bf16:
     bf16-mixed on native-bf16 hardware, else 32-true). Returns the trainer."""
     quiet_lightning()
     trainer_args.setdefault("precision", resolve_precision(

@@ -17,7 +17,7 @@ clusterability callback), the resolved config as hyperparameters (log_params), a
 and the plots of src.evaluate (tsne.png, anomaly_roc.png, confusion_matrix.png) as artefacts
 where the logger stores files (MLflow: log_artifact; W&B: images and saved files; CSV and
 TensorBoard: nothing extra, the plots stay in the run folder and TensorBoard already holds the
-figures written by src.scoring).
+figures written by src.run.scoring).
 
 The hook in src.train: `loggers = build_loggers(cfg, run_dir)` before fit, and
 `log_final(loggers, cfg, run_dir, metrics)` once metrics.json is complete.
@@ -27,7 +27,7 @@ once per run, opening on the training curves and the clusterability curves, with
 one-point final metrics in a later category; log_final adds every final number as
 `final/<key>` (one point each, so no smoothing hides the last cluster/nmi value), and
 dashboard_url gives a Time Series link with smoothing off and those curves pinned.
-Evaluation events (src.scoring) go to tb/ only when a TensorBoard logger is configured:
+Evaluation events (src.run.scoring) go to tb/ only when a TensorBoard logger is configured:
 evaluation_writer(cfg, run_dir) is that writer, or None.
 """
 
@@ -45,9 +45,9 @@ from typing import Any
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from src.checks import ConfigError
-from src.io import write_json_atomic
-from src.run_dir import RunDir
+from src.io.files import write_json_atomic
+from src.run.config_checks import ConfigError
+from src.run.layout import RunDir
 
 # The plots src.evaluation.tasks writes into the run folder.
 PLOTS = ("tsne.png", "anomaly_roc.png", "confusion_matrix.png")
@@ -276,7 +276,7 @@ def tensorboard_dir(cfg: DictConfig, run_dir: str | Path) -> Path | None:
 
 
 def evaluation_writer(cfg: DictConfig, run_dir: str | Path):
-    """A torch SummaryWriter into the TensorBoard logger's folder for src.scoring's
+    """A torch SummaryWriter into the TensorBoard logger's folder for src.run.scoring's
     evaluation events (figures, projector, final scalars), or None when no TensorBoard
     logger is configured: `logger=csv` leaves no tb/ folder."""
     folder = tensorboard_dir(cfg, run_dir)
@@ -335,7 +335,7 @@ def log_final(loggers: list[Any], run_dir: str | Path, metrics: Mapping[str, Any
     """At the end of a run: each logger gets metrics.json's numbers at `step` (default
     metrics["steps"]) and, where it stores files, metrics.json and the plots; then it is
     closed (W&B's run finished, CSV written). TensorBoard gets them as `final/<key>` (one
-    point each, in DASHBOARD's final category; src.scoring's own evaluation events keep
+    point each, in DASHBOARD's final category; src.run.scoring's own evaluation events keep
     the plain keys, extending the cluster/* curves)."""
     run_dir = Path(run_dir)
     step = int(metrics.get("steps") or 0) if step is None else step
@@ -358,3 +358,18 @@ def log_final(loggers: list[Any], run_dir: str | Path, metrics: Mapping[str, Any
         lg.finalize("success")
         if kind == "WandbLogger":
             lg.experiment.finish()
+
+
+def log_final_scores(cfg: DictConfig, run_dir: str | Path, metrics: Mapping[str, Any]) -> None:
+    """After a rescoring (src.evaluate): metrics.json's numbers as `final/<key>` points in
+    the run's tb/ (when its config has a TensorBoard logger), as log_final does at the end of
+    src.train."""
+    writer = evaluation_writer(cfg, run_dir)
+    if writer is None:
+        return
+    step = int(metrics.get("steps") or 0)
+    try:
+        for key, value in final_scalars(metrics).items():
+            writer.add_scalar(FINAL_PREFIX + key, value, step)
+    finally:
+        writer.close()

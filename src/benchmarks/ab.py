@@ -1,7 +1,7 @@
-"""Interleaved A/B timing of one setting of our training step: `python -m src.bench_ab
+"""Interleaved A/B timing of one setting of our training step: `python -m src.bench --ab
 <setting>=<a>,<b>[,...] [--shapes basicmotions,japanesevowels] [--steps 60] [--threads 1]`.
 
-Every variant steps its own copy of the same encoder through the same batches (src.bench's
+Every variant steps its own copy of the same encoder through the same batches (src.benchmarks.step's
 shapes and views); at each batch the variants run one after the other, in an order that
 alternates from batch to batch (the first of a pair ran measurably slower: without it,
 identical settings differed by 8 %). Reported per variant: the median CPU time of the
@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import Tensor
 from torch.nn.utils import parametrize
 
-from src.bench import SHAPES, make_shape, make_views, ours_step, paper_encoder
+from src.benchmarks.step import SHAPES, make_shape, make_views, ours_step, paper_encoder
 from src.models import buckets, encoder
 
 LIVE_TAPS = encoder.live_taps
@@ -129,7 +129,7 @@ def ab(shape_name: str, setting: str, values: list[str], steps: int, wall: bool)
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m src.bench_ab",
+    p = argparse.ArgumentParser(prog="python -m src.bench --ab",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("ab", metavar="SETTING=A,B", help="e.g. dead_taps=drop,keep")
     p.add_argument("--shapes", default="basicmotions,japanesevowels")
@@ -149,7 +149,3 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"unknown shape {name!r}; choose from {SHAPES}")
         print(json.dumps(ab(name, setting, values.split(","), args.steps, args.wall)),
               flush=True)
-
-
-if __name__ == "__main__":
-    main()

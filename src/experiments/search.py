@@ -37,15 +37,15 @@ import yaml
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from src.checks import ConfigError
-from src.run_dir import RunDir, summary_line
+from src.evaluation.metrics import lower_is_better
+from src.io.commands import python
+from src.run.config_checks import ConfigError
+from src.run.layout import RunDir, summary_line
 
 BEST_OVERRIDES = "best_overrides.txt"
 BEST_CONFIG = "best_config.yaml"
 FINAL_DIR = "best_final"
 OPTUNA_RESULTS = "optimization_results.yaml"  # written by the Optuna sweeper
-# Metrics where lower is better (a search must minimise them).
-LOWER_IS_BETTER = ("dbi", "fpr95", "time_s")
 # Overrides of a trial that belong to the search, not to the configuration it found.
 SEARCH_KEYS = ("hparams_search", "hparams.", "hydra.", "dataset.val_fraction",
                "dataset.val_seed")
@@ -60,24 +60,19 @@ def in_search(cfg: DictConfig) -> bool:
     return bool(OmegaConf.select(cfg, "hparams.search", default=False))
 
 
-def lower_is_better(metric: str) -> bool:
-    """Whether a smaller value of metrics.json key `metric` is better (DBI, FPR95, times)."""
-    return metric.rsplit("/", 1)[-1].endswith(LOWER_IS_BETTER)
-
-
 def check_search(cfg: DictConfig, run_dir: str | Path) -> None:
     """For train.py's main(), before anything else: nothing outside a search. In a search,
     raise SearchError when the run would read the test set (no dataset.val_fraction), when
     the model is not the one the search space is for, when hparams.objective is not a metric
-    this run computes (src.sweep.required_keys), or when hparams.direction does not suit it.
+    this run computes (src.experiments.sweep.required_keys), or when hparams.direction does not suit it.
 
     A trial folder holding a run of another configuration (a rerun into the same sweep folder
     whose sampler proposed something else) is emptied, so the trial is trained anew rather
     than skipped as finished."""
     if not in_search(cfg):
         return
-    from src.run_folder import clear_run
-    from src.sweep import required_keys
+    from src.evaluation.metrics import required_keys
+    from src.run.guard import clear_run
 
     hp = cfg.hparams
     if cfg.dataset.get("val_fraction") is None:
@@ -256,7 +251,7 @@ class SearchCallback(Callback):
               f"{best.value:.6g} on the validation split", flush=True)
         print(f"search: {sweep_dir / BEST_OVERRIDES}: {' '.join(line)}", flush=True)
         if not OmegaConf.select(config, "hparams.final", default=False):
-            print(f"search: to score it on test: python -m src.train $(cat "
+            print(f"search: to score it on test: {python()} -m src.train $(cat "
                   f"{sweep_dir / BEST_OVERRIDES})", flush=True)
             return
         try:
