@@ -16,7 +16,7 @@ import os
 import tempfile
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -30,6 +30,9 @@ from src.data.standardise import standardise, to_float32
 from src.io.paths import CONF
 from src.models.bank import BANK_MODES
 from src.run.config_checks import RANGES, ConfigError, check_crops, check_sampler
+
+if TYPE_CHECKING:
+    from src.models.streaming import StreamingEncoder
 
 SAVE_FORMAT = "tsrep-api/1"
 
@@ -377,6 +380,16 @@ class TSRep(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
                                  per_timestep=per_timestep, progress=progress, device=device)
         finally:
             self.encoder_.cpu()
+
+    def stream(self, window: int | None = None) -> StreamingEncoder:
+        """A stateful exact streaming encoder (src.models.streaming.StreamingEncoder): push(x (n, C))
+        -> (n, L), row i the representation after sample i (window=None: of the series since
+        the start, = encode([x], per_timestep=True); window=W: the max over the last W
+        steps' features), reset(), state_bytes. Standardises with this TSRep's statistics."""
+        from src.models.streaming import StreamingEncoder
+
+        check_is_fitted(self)
+        return StreamingEncoder.from_tsrep(self, window=window)
 
     def transform(self, X: Any) -> np.ndarray:
         """Instance representations (N, out_dim) float32 of the series of X."""

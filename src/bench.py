@@ -6,6 +6,8 @@ reference formulation (src/benchmarks/step.py); one flag picks another benchmark
     --memory   peak RSS when training on long series                       (src/benchmarks/memory.py)
     --ab       interleaved A/B timing of one setting of the step           (src/benchmarks/ab.py)
     --svm      the SVM grid, precomputed kernel against libsvm's           (src/benchmarks/svm.py)
+    --stream   the streaming encoder against re-encoding a window per sample (src/benchmarks/stream.py)
+    --recordings  reading a multi-sensor archive into windows; BorealTC's loader (src/benchmarks/recordings.py)
 
 `python -m src.bench <flag> --help` gives that benchmark's options. Every figure names the CPU.
 """
@@ -16,7 +18,8 @@ import importlib
 import sys
 
 BENCHMARKS = {"--scale": "scale", "--busy": "busy", "--memory": "memory", "--ab": "ab",
-              "--svm": "svm"}
+              "--svm": "svm", "--stream": "stream",
+              "--recordings": "recordings"}
 
 
 def main(argv: list[str] | None = None) -> None:

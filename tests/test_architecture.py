@@ -26,6 +26,7 @@ LAYERS: list[set[str]] = [
     {"systems"},           # LightningModules: encoder + loss + views
     {"callbacks"},         # the bank refresh, clusterability, checkpoints, progress
     {"run"},               # one run: build, check, load, score, its folder and trackers
+    {"api"},               # src/api.py, the public API (TSRep): a module at the top of src/
     {"experiments"},       # sweeps, records, searches, reports, the paper's numbers
     {"stream"},            # the streaming encoder and the online monitor
     {"benchmarks"},        # the benchmarks behind `python -m src.bench`
@@ -37,6 +38,8 @@ def layer_of(module: str) -> int:
     """The layer index of a src module; top-level modules (entry points, the public API)
     sit above every package."""
     parts = module.split(".")
+    if module == "src.api":  # the public API: above one run, below what uses it
+        parts = ["src", "api", "api"]
     if len(parts) == 2 and (REPO / "src" / parts[1]).is_dir():  # a package's __init__
         parts = [*parts, "__init__"]
     if len(parts) <= 2:
@@ -168,6 +171,7 @@ def test_the_layer_check_sees_an_upward_import():
     assert layer_of("src.data.series") < layer_of("src.models.encoder") < layer_of("src.train")
     assert layer_of("src.io.console") == layer_of("src.machine.threads") == 0
     assert layer_of("src.run") == layer_of("src.run.scoring")
+    assert layer_of("src.run.load") < layer_of("src.api") < layer_of("src.stream.replay")
 
 
 def test_every_model_declares_its_kind_and_offers_what_the_kind_promises():

@@ -22,7 +22,16 @@ import pandas as pd
 import pytest
 import torch
 
-from tests.bad_input import data_files, encode_export, memory, records_config, run_folders, stores
+from tests.bad_input import (
+    data_files,
+    encode_export,
+    memory,
+    recordings,
+    records_config,
+    run_folders,
+    stores,
+    streaming,
+)
 from tests.bad_input.kit import (
     IMU,
     IMU_TIME_REPEATS,
@@ -493,7 +502,7 @@ CASES: list[Case] = [
 ]
 # the rows of issue 31, one module per area (tests/bad_input/)
 CASES += [*run_folders.CASES, *stores.CASES, *data_files.CASES, *encode_export.CASES,
-          *memory.CASES, *records_config.CASES]
+          *memory.CASES, *records_config.CASES, *recordings.CASES, *streaming.CASES]
 
 
 # ---------------------------------------------------------------- the test

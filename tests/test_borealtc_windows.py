@@ -46,6 +46,12 @@ def tree(tmp_path: Path) -> Path:
     return tmp_path
 
 
+def _load(root: Path, **kw):
+    """load_borealtc on the tiny tree, split by a 2-fold over windows (ICE has one run, too
+    few for a split by run; the counts below are over train and test together)."""
+    return load_borealtc(root, **{"split": "window_kfold", "n_folds": 2, **kw})
+
+
 def _counts(s) -> list[int]:
     c = collections.Counter(int(y) for y in [*s.train.labels, *s.test.labels])
     return [c[k] for k in range(len(s.train.class_names))]
@@ -57,16 +63,16 @@ def _all(s):
 
 def test_windows_from_whole_runs_default_rule(tree):
     # windows 1 s = 10 steps, non-overlapping: 56 // 10 + 40 // 10 = 9; 100 // 10 = 10
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0)
+    s = _load(tree, classes=CLASSES, rate=10, windows=1.0)
     assert _counts(s) == [9, 10] and set(s.train.lengths) | set(s.test.lengths) == {10}
 
 
 def test_partitions_as_series_and_the_span_rule(tree):
     # partition 3 s = 30 steps, incomplete last dropped. common span: 56 // 30 + 40 // 30 = 2,
     # 100 // 30 = 3. IMU span (upstream): 70 // 30 + 40 // 30 = 3, 3.
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=None, partition=3.0)
+    s = _load(tree, classes=CLASSES, rate=10, windows=None, partition=3.0)
     assert _counts(s) == [2, 3] and set(s.train.lengths) | set(s.test.lengths) == {30}
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=None, partition=3.0, span="imu")
+    s = _load(tree, classes=CLASSES, rate=10, windows=None, partition=3.0, span="imu")
     assert _counts(s) == [3, 3]
     series, names = _all(s)
     second = series[names.index("ASPHALT/00@3.00s")]  # grid 3.0 .. 5.9 s; wheels end at 5.5 s
@@ -78,10 +84,10 @@ def test_partitions_as_series_and_the_span_rule(tree):
 
 def test_windows_inside_partitions_never_cross_one(tree):
     # 3 windows of 10 steps per 30-step partition (starts 0, 10, 20): 2 * 3 = 6, 3 * 3 = 9
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0)
+    s = _load(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0)
     assert _counts(s) == [6, 9]
     # stride 0.5 s = 5 steps: starts 0, 5, ..., 20 = 5 per partition
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.5)
+    s = _load(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.5)
     assert _counts(s) == [10, 15]
     series, _ = _all(s)
     for x in series:  # a window's grid times lie inside one partition
@@ -93,7 +99,7 @@ def test_balance_is_upstreams_homogeneous_augmentation(tree):
     # the class with fewest partitions. common span: n = ASPHALT 2, ICE 3, n_min = 2:
     #   ASPHALT k = 10 * 2 // 2 = 10 windows per partition, every 20 // 10 = 2 steps: 20
     #   ICE     k = 10 * 2 // 3 = 6 windows per partition, every 20 // 6 = 3 steps:   18
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.2,
+    s = _load(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.2,
                       balance=True)
     assert _counts(s) == [20, 18]
     series, names = _all(s)
@@ -101,7 +107,7 @@ def test_balance_is_upstreams_homogeneous_augmentation(tree):
                  if n.startswith("ICE"))  # window starts in grid steps
     assert ice == sorted(p + o for p in (0, 30, 60) for o in (0, 3, 6, 9, 12, 15))
     # IMU span: 3 partitions each, n_min = 3, k = 10 for both classes: 30, 30
-    s = load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.2,
+    s = _load(tree, classes=CLASSES, rate=10, windows=1.0, partition=3.0, stride=0.2,
                       balance=True, span="imu")
     assert _counts(s) == [30, 30]
 
@@ -122,15 +128,15 @@ def test_kfold_over_partitions_keeps_a_partitions_windows_together(tree):
 
 def test_bad_partition_options(tree):
     with pytest.raises(DataError, match="balance needs a partition"):
-        load_borealtc(tree, classes=CLASSES, rate=10, balance=True)
+        _load(tree, classes=CLASSES, rate=10, balance=True)
     with pytest.raises(DataError, match="shorter than one window"):
-        load_borealtc(tree, classes=CLASSES, rate=10, windows=4.0, partition=3.0)
+        _load(tree, classes=CLASSES, rate=10, windows=4.0, partition=3.0)
     with pytest.raises(DataError, match="span must be"):
-        load_borealtc(tree, classes=CLASSES, rate=10, sensors=["pro"], span="imu")
+        _load(tree, classes=CLASSES, rate=10, sensors=["pro"], span="imu")
     _write(tree / "ASPHALT", "02", 6.99, 7.0)  # 70 steps: one 50-step partition
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        s = load_borealtc(tree, classes=CLASSES, rate=10, windows=None, partition=5.0)
+        s = _load(tree, classes=CLASSES, rate=10, windows=None, partition=5.0)
     assert s.skipped == ["ASPHALT/01"] and _counts(s) == [2, 2]  # 40 steps < one partition
     assert any("shorter than one partition of 50" in str(w.message) for w in caught)
 
@@ -143,9 +149,16 @@ def test_config_passes_the_partition_keys(tree):
         cfg = compose("config", overrides=[
             "dataset=borealtc", f"dataset.root={tree}", "dataset.loader.classes=[ASPHALT,ICE]",
             "dataset.windows=1.0", "dataset.partition=3.0", "dataset.balance=true",
-            "dataset.loader.stride=0.2", "dataset.loader.rate=10"])
+            "dataset.loader.stride=0.2", "dataset.loader.rate=10", "dataset.split=window_kfold",
+            "dataset.loader.n_folds=2"])
     assert cfg.dataset.partition == 3.0 and cfg.dataset.loader.span == "common"
     assert _counts(instantiate(cfg.dataset.loader)()) == [20, 18]
+
+
+def test_a_class_of_one_run_is_named_by_the_split_by_run(tree):
+    with pytest.raises(DataError, match=r"class 'ICE' has 1 recording\(s\) \(ICE/00\): a split "
+                                        "by recording needs at least 2 per class"):
+        load_borealtc(tree, classes=CLASSES, rate=10, windows=1.0)
 
 
 # Per class on the shared copy (FLOORING/04, FLOORING/06 and ICE/01 have no IMU file there).
@@ -169,3 +182,66 @@ def test_real_copy_counts_per_class(rule):
     assert s.train.class_names == ["ASPHALT", "FLOORING", "ICE", "SANDY_LOAM", "SNOW"]
     assert sorted(s.skipped) == ["FLOORING/04", "FLOORING/06", "ICE/01"]
     assert _counts(s) == expected
+
+
+# The loader before it became a configuration of src.data.recordings (git 39d30ca) gave these
+# (train, test) sizes and this sha256 (its first 16 hex digits) of every window's float64
+# bytes, the names, the labels (train, then test) and the skipped runs: the new loader must
+# give the very same bits.
+PINNED = {
+    "default": ({}, 2167, 539, "2d88572e7b4f11d2"),
+    "whole runs, IMU span": (dict(windows=None, span="imu"), 48, 20, "e364be1a1d3fac08"),
+    "upstream partitions (100 Hz, IMU span)": (
+        dict(windows=None, partition=5.0, rate=100, span="imu"), 720, 179, "6e084268d4e8f460"),
+    "upstream balanced, window k-fold 1": (
+        dict(partition=5.0, stride=0.1, balance=True, split="window_kfold", fold=1),
+        14082, 3524, "2da44f231e2f794f"),
+    "window k-fold 3, seed 2": (dict(split="window_kfold", fold=3, split_seed=2), 2165, 541,
+                                "cf14a7c8d781ab4f"),
+    "wheels only, stride 0.5": (dict(sensors=["pro"], stride=0.5), 11756, 2378,
+                                "a400741bf92d91f6"),
+}
+
+
+def _digest(s) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for st in (s.train, s.test):
+        for x in st.series:
+            h.update(np.ascontiguousarray(x).tobytes())
+        h.update("\n".join(st.names).encode())
+        h.update(np.asarray(st.labels, np.int64).tobytes())
+    h.update("\n".join(s.skipped).encode())
+    return h.hexdigest()[:16]
+
+
+@needs_boreal
+@pytest.mark.parametrize("rule", list(PINNED))
+def test_real_copy_bit_identical_to_the_loader_before(rule):
+    kw, n_train, n_test, digest = PINNED[rule]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = load_borealtc(BOREAL, **kw)
+    assert (len(s.train), len(s.test), _digest(s)) == (n_train, n_test, digest)
+    assert s.train.series[0].dtype == np.float64
+
+
+@needs_boreal
+def test_real_copy_through_the_recordings_config_is_the_same():
+    """dataset=borealtc (src.data.recordings.load_recordings with BorealTC's settings) gives
+    the pinned bits too, and names the channels by sensor."""
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["dataset=borealtc", f"dataset.root={BOREAL}",
+                                           "dataset.split=window_kfold", "dataset.fold=3",
+                                           "dataset.loader.split_seed=2"])
+    assert cfg.dataset.loader._target_ == "src.data.recordings.load_recordings"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = instantiate(cfg.dataset.loader)()
+    _, n_train, n_test, digest = PINNED["window k-fold 3, seed 2"]
+    assert (len(s.train), len(s.test), _digest(s)) == (n_train, n_test, digest)
+    assert s.train.channels[:2] == ["imu.wx", "imu.wy"] and s.train.channels[-1] == "pro.velR"

@@ -233,7 +233,7 @@ def test_the_documented_onnx_snippet_runs_a_model_of_the_exports_interface(
     _onnx_like_the_export(tmp_path / "encoder.onnx")
     monkeypatch.chdir(tmp_path)
     scope = {"x": x.astype(np.float64), "lengths": lengths.astype(np.int32)}  # cast by the snippet
-    exec(_snippet("usage_python.md", "onnxruntime"), scope)
+    exec(_snippet("usage_python.md", "ort.InferenceSession(\"encoder.onnx\")"), scope)
     np.testing.assert_allclose(scope["z"], x.max(axis=1) + lengths[:, None], rtol=1e-6)
 
 
@@ -249,7 +249,7 @@ def test_the_documented_onnx_snippet_runs_the_export(small_encoder_and_batch, tm
     export_onnx(enc, tmp_path / "encoder.onnx")
     monkeypatch.chdir(tmp_path)
     scope = {"x": x, "lengths": lengths}
-    exec(_snippet("usage_python.md", "onnxruntime"), scope)
+    exec(_snippet("usage_python.md", "ort.InferenceSession(\"encoder.onnx\")"), scope)
     assert scope["z"].shape == (3, 4)
     np.testing.assert_allclose(scope["z"], z, atol=1e-5)
 
@@ -262,5 +262,5 @@ def test_the_documented_torchscript_snippet_runs_the_export(small_encoder_and_ba
     export_torchscript(enc, tmp_path / "encoder.pt")
     monkeypatch.chdir(tmp_path)
     scope = {"x": x, "lengths": lengths, "torch": torch}
-    exec(_snippet("usage_python.md", "torch.jit.load"), scope)
+    exec(_snippet("usage_python.md", "torch.jit.load(\"encoder.pt\")"), scope)
     np.testing.assert_allclose(scope["z"].detach().numpy(), z, atol=1e-6)

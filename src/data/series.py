@@ -33,6 +33,9 @@ class SeriesSet:
     channels:    optional (C,) channel names (the CSV/Parquet columns), None when the data
                  has none (.npz arrays): recorded in the checkpoint, so that src.encode
                  selects a new file's columns by name.
+    groups:      optional (N,) int64 group of each series (the recording a window was cut
+                 from, src.data.recordings): a validation split carved from this set keeps
+                 each group on one side (src.data.val_split). None: every series alone.
 
     Complex series and series of 0 channels are refused (never cast to real, never
     "length 0").
@@ -44,6 +47,7 @@ class SeriesSet:
     source: str
     names: list[str] | None = None
     channels: list[str] | None = None
+    groups: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if len(self.series) == 0:
@@ -100,6 +104,12 @@ class SeriesSet:
                     f"0..{len(self.class_names) - 1} ({len(self.class_names)} class names)"
                 )
             self.labels = labels.astype(np.int64)
+        if self.groups is not None:
+            groups = np.asarray(self.groups)
+            if groups.shape != (len(self.series),):
+                raise DataError(f"{self.source}: {groups.size} groups for {len(self.series)} "
+                                "series")
+            self.groups = groups.astype(np.int64)
 
     def name(self, i: int) -> str:
         """Identifier of series i for messages: its name if known, else its index."""
@@ -299,4 +309,5 @@ def subset(set: SeriesSet, idx: np.ndarray, source: str | None = None) -> Series
         source=source or set.source,
         names=None if set.names is None else [set.names[i] for i in idx],
         channels=set.channels,
+        groups=None if set.groups is None else set.groups[idx],
     )

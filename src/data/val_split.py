@@ -13,6 +13,10 @@ val_fraction, on the whole training set, scored on test.
 The split is stratified by class (src.data.series.stratified_split: round(fraction * n_c) of
 each class, at least one left in train) and seeded by `dataset.val_seed` (default 0, apart
 from the training seed, so every trial and every seed of a search sees the same split).
+A set whose series carry groups (SeriesSet.groups: the recording each window of
+dataset=recordings was cut from) is split by group instead: stratified over the groups by
+each group's most frequent label, every window of a group on the same side, so that no
+recording has windows in both train and validation.
 """
 
 from __future__ import annotations
@@ -41,8 +45,12 @@ def validation_split(splits: Splits, fraction: float, seed: int) -> Splits:
     outside (0, 1) or a split that leaves no validation series."""
     train = splits.train
     labels = None if train.labels is None else np.asarray(train.labels)
+    groups = getattr(train, "groups", None)
     try:
-        keep, val = stratified_split(labels, float(fraction), int(seed), n=len(train))
+        if groups is None:
+            keep, val = stratified_split(labels, float(fraction), int(seed), n=len(train))
+        else:
+            keep, val = _group_split(labels, np.asarray(groups), float(fraction), int(seed))
     except DataError as e:
         raise DataError(f"dataset.val_fraction={fraction}: {e}") from None
     if val.size == 0:
@@ -51,6 +59,21 @@ def validation_split(splits: Splits, fraction: float, seed: int) -> Splits:
     return Splits(_take(train, keep, f"{train.source} (train minus validation)"),
                   _take(train, val, f"{train.source} (validation, {fraction:g} of train)"),
                   list(splits.skipped))
+
+
+def _group_split(labels: np.ndarray | None, groups: np.ndarray, fraction: float, seed: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(keep, val) indices of the series (N,) with every series of a group (N,) on one side:
+    stratified_split over the distinct groups, each labelled by its most frequent label."""
+    uniq, of = np.unique(groups, return_inverse=True)
+    group_labels = None
+    if labels is not None:
+        counts = np.zeros((uniq.size, int(labels.max()) + 1), dtype=np.int64)
+        np.add.at(counts, (of, labels), 1)
+        group_labels = counts.argmax(axis=1)
+    _, val_groups = stratified_split(group_labels, fraction, seed, n=uniq.size)
+    in_val = np.isin(of, val_groups)
+    return np.flatnonzero(~in_val), np.flatnonzero(in_val)
 
 
 def _load_validation(loader: Callable[[], Splits], fraction: float, seed: int) -> Splits:

@@ -8,6 +8,7 @@ is more anomalous).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from sklearn.metrics import f1_score, roc_auc_score, roc_curve
@@ -15,6 +16,10 @@ from sklearn.preprocessing import normalize
 from sklearn.svm import OneClassSVM
 
 from src.data.series import DataError
+
+# three_sigma_bounds lives with the stored detector (which holds the bounds); imported here
+# for the callers of this module.
+from src.evaluation.detector import Detector, three_sigma_bounds
 
 
 @dataclass
@@ -26,6 +31,8 @@ class AnomalyResult:
     predicted:    (N_test,) bool 3-sigma decisions.
     bounds:       (low, high) = mean -/+ 3 std of the nominal train scores.
     fpr, tpr:     the ROC curve (every threshold, drop_intermediate=False).
+    detector:     the fitted detector (src.evaluation.detector.Detector; None unless
+                  detect_anomalies made this result), what a run folder stores.
     """
 
     f1: float
@@ -37,15 +44,10 @@ class AnomalyResult:
     bounds: tuple[float, float]
     fpr: np.ndarray
     tpr: np.ndarray
+    detector: Any = None
 
     def metrics(self) -> dict[str, float]:
         return {"anomaly/f1": self.f1, "anomaly/auroc": self.auroc, "anomaly/fpr95": self.fpr95}
-
-
-def three_sigma_bounds(train_scores: np.ndarray) -> tuple[float, float]:
-    """(mean - 3 std, mean + 3 std) of the nominal train scores (population std)."""
-    mean, std = float(np.mean(train_scores)), float(np.std(train_scores))
-    return mean - 3 * std, mean + 3 * std
 
 
 def three_sigma_predict(train_scores: np.ndarray, test_scores: np.ndarray) -> np.ndarray:
@@ -115,4 +117,6 @@ def detect_anomalies(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarra
     ocsvm = OneClassSVM(kernel="rbf", gamma="scale", nu=0.5).fit(nominal_train)
     train_scores = -ocsvm.score_samples(nominal_train)
     scores = -ocsvm.score_samples(normalize(np.asarray(z_test, dtype=np.float64)))
-    return anomaly_metrics(is_anomalous, scores, train_scores)
+    result = anomaly_metrics(is_anomalous, scores, train_scores)
+    result.detector = Detector.from_ocsvm(ocsvm, train_scores, nominal_index=nominal)
+    return result

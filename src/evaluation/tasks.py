@@ -41,8 +41,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
                              skipped: dict[str, str] | None = None,
                              notes: dict[str, str] | None = None, svm_jobs: int = 1,
                              svm_max_iter: int = MAX_ITER, plots: bool = True,
-                             svm_kernel: str = KERNEL, who: str | None = None
-                             ) -> dict[str, float]:
+                             svm_kernel: str = KERNEL, who: str | None = None,
+                             detector_dir: str | Path | None = None) -> dict[str, float]:
     """Run clusterability (train and test), then anomaly detection and classification where
     eval_cfg enables them; return the flat metrics.
 
@@ -64,6 +64,8 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
     plots: False skips the figures and the embedding projector (t-SNE is most of a small
     dataset's scoring time); the metrics are the same.
     who: the figures' title, "method · dataset · seed N" (src.evaluation.plots.who_line).
+    detector_dir: where the fitted anomaly detector is stored (src.evaluation.detector, read
+    by src.monitor); default out_dir, with plots or not; none without a nominal class.
 
     BLAS and OpenMP run single-threaded here: the matrices are small (L x L covariances), and
     on busy cores threads only add overhead (measured on 2 busy cores: GMM fits 16x, t-SNE 5x
@@ -80,7 +82,7 @@ def evaluate_representations(z_train: np.ndarray, y_train: np.ndarray, z_test: n
                                   cluster_dim, out)
         if ev["nominal_class"] is not None:
             metrics.update(_anomaly(z_train, y_train, z_test, y_test, class_names,
-                                    ev["nominal_class"], out))
+                                    ev["nominal_class"], out, detector_dir or out_dir))
         if ev["classify"]:
             metrics.update(_classification(z_train, y_train, z_test, y_test, class_names,
                                            bool(ev["cv10"]), svm_jobs, svm_max_iter,
@@ -129,8 +131,10 @@ def _clusterability(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray
 
 
 def _anomaly(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray, y_test: np.ndarray,
-             class_names: list[str], nominal: str, out: _Outputs) -> dict[str, float]:
-    """anomaly/* against the nominal class (src.evaluation.anomaly), and its ROC figure."""
+             class_names: list[str], nominal: str, out: _Outputs,
+             detector_dir: str | Path | None) -> dict[str, float]:
+    """anomaly/* against the nominal class (src.evaluation.anomaly), its ROC figure, and the
+    fitted detector stored in detector_dir (src.evaluation.detector; None: not stored)."""
     k = class_index(class_names, nominal, "eval.nominal_class")
     try:
         with stage(f"scoring: anomaly detection (nominal class {class_names[k]})", log):
@@ -138,6 +142,9 @@ def _anomaly(z_train: np.ndarray, y_train: np.ndarray, z_test: np.ndarray, y_tes
     except ValueError as e:  # DataError too: one nominal class in test, too few samples
         _skip(out.skipped, ANOMALY_KEYS, e)
         return {}
+    if detector_dir is not None:
+        result.detector.nominal_class = str(class_names[k])
+        result.detector.save(detector_dir)
     if out.drawing:
         out.figures["anomaly_roc"] = (ROC_PNG, plots.roc_figure(
             result.fpr, result.tpr, result.auroc, result.fpr95,

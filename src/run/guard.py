@@ -29,7 +29,8 @@ from src.run.load import RunError
 # EVIDENCE: what shows that a run trained or was scored there (run_config.yaml alone is left
 # by a run refused before training, which may be retried in the same folder).
 ARTEFACTS = ("run_config.yaml", "environment.json", "metrics.json", "checkpoints", "tb",
-             "tsne.png", "anomaly_roc.png", "confusion_matrix.png")
+             "tsne.png", "anomaly_roc.png", "confusion_matrix.png", "anomaly_detector.npz",
+             "anomaly_detector.json")
 EVIDENCE = ("metrics.json", "checkpoints", "tb")
 HYDRA_FILES = ("config.yaml", "hydra.yaml", "overrides.yaml")
 
