@@ -118,6 +118,7 @@ def test_pack_streams_the_windows_into_a_store_equal_to_memory(logs, tmp_path, c
     for split in ("train", "test"):
         a, b = getattr(mem, split), getattr(packed, split)
         assert list(b.names) == a.names and (b.labels == a.labels).all()
+        assert b.groups is not None and (b.groups == a.groups).all()  # the recordings
         np.testing.assert_array_equal(np.concatenate([b.read(i) for i in range(len(b))]),
                                       np.concatenate(a.series).astype(np.float32))
     manifest = json.loads((store / "manifest.json").read_text())
@@ -126,6 +127,23 @@ def test_pack_streams_the_windows_into_a_store_equal_to_memory(logs, tmp_path, c
     capsys.readouterr()
     again = load(logs, pack=str(store))
     assert "reusing the packed windows" in capsys.readouterr().out and len(again.train) == len(mem.train)
+
+
+def test_a_validation_split_of_packed_windows_keeps_each_recording_on_one_side(logs, tmp_path):
+    """The store keeps each window's recording (groups.npy), so dataset.val_fraction on
+    packed windows splits by recording, as it does in memory: no leak."""
+    from src.data.val_split import validation_split
+
+    mem = load(logs)
+    packed = load(logs, pack=str(tmp_path / "store"))
+    for splits in (mem, packed):
+        out = validation_split(splits, 0.3, seed=0)
+        train_groups = set(np.asarray(out.train.groups).tolist())
+        val_groups = set(np.asarray(out.test.groups).tolist())
+        assert train_groups and val_groups and not train_groups & val_groups
+    a = validation_split(mem, 0.3, seed=0)
+    b = validation_split(packed, 0.3, seed=0)
+    assert list(a.test.names) == list(b.test.names)  # the same windows held out
 
 
 def test_trains_and_scores_from_the_command_line(logs, tmp_path):

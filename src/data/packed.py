@@ -9,6 +9,7 @@ Layout of a store (written by src.data.pack, atomically):
     <dir>/<split>/values.npy   (sum_i T_i, C) float32 (or float64): all steps, series after series
     <dir>/<split>/offsets.npy  (N + 1,) int64: series i is values[offsets[i]:offsets[i + 1]]
     <dir>/<split>/labels.npy   (N,) int64 class codes into class_names (absent: unlabelled)
+    <dir>/<split>/groups.npy   (N,) int64 group (recording) of each series (absent: none)
     <dir>/<split>/names.npy    (N,) bytes (UTF-8) series names (absent: named by index)
 
 Each .npy file opens with np.load(mmap_mode="r"). PackedSeries reads the values with
@@ -442,6 +443,7 @@ class PackedSeries:
         if opened is not None:
             self.values, self.offsets = opened["values"], opened["offsets"]
             self._labels, self._names = opened["labels"], opened["names"]
+            self._groups = opened.get("groups")
             self._all_lengths = all_lengths = opened["lengths"]
             self._lengths = all_lengths if self.index is None else all_lengths[self.index]
             return
@@ -471,6 +473,11 @@ class PackedSeries:
         self._names = self._load("names", self.info.get("named") is True, f"{says} named")
         labels = self._load("labels", self.info.get("labelled") is True, f"{says} labelled")
         self._labels = None if labels is None else np.asarray(labels)
+        groups = self._load("groups", self.info.get("grouped") is True, f"{says} grouped")
+        self._groups = None if groups is None else np.asarray(groups)
+        if self._groups is not None and self._groups.shape != (n,):
+            raise DataError(f"{self._file('groups')}: shape {self._groups.shape} for {n} "
+                            "series")
         if check:
             self._check_labels(n)
 
@@ -499,7 +506,8 @@ class PackedSeries:
 
     def __getstate__(self) -> dict[str, Any]:  # DataLoader workers: reopen, never copy
         state = dict(self.__dict__)
-        for key in ("values", "offsets", "_lengths", "_all_lengths", "_labels", "_names"):
+        for key in ("values", "offsets", "_lengths", "_all_lengths", "_labels", "_names",
+                    "_groups"):
             state.pop(key, None)
         # a worker never verifies: the checksums stay here (their size grows with files)
         state["manifest"] = {k: v for k, v in self.manifest.items() if k != "checksums"}
@@ -526,6 +534,13 @@ class PackedSeries:
         if self._labels is None:
             return None
         return self._labels if self.index is None else self._labels[self.index]
+
+    @property
+    def groups(self) -> np.ndarray | None:
+        """(N,) int64 group of each series (the recording of a window), or None."""
+        if self._groups is None:
+            return None
+        return self._groups if self.index is None else self._groups[self.index]
 
     @property
     def lengths(self) -> np.ndarray:
@@ -584,7 +599,7 @@ class PackedSeries:
     # -- views --------------------------------------------------------------------------
     def _view(self, **changes: Any) -> PackedSeries:
         opened = {"values": self.values, "offsets": self.offsets, "labels": self._labels,
-                  "names": self._names, "lengths": self._all_lengths}
+                  "names": self._names, "groups": self._groups, "lengths": self._all_lengths}
         args = {"index": self.index, "mode": self.mode, "mean": self.mean, "std": self.std,
                 "zero_padding": self.zero_padding, "opened": opened, **changes}
         return PackedSeries(self.path, self.split, self.manifest, **args)

@@ -374,7 +374,7 @@ def _write_pack(store: Path, kept: list[Kept], cut: Cut, y: np.ndarray | None,
     def split(idx: np.ndarray, what: str) -> SplitSource:
         return SplitSource(cut.length[idx], lambda: blocks(idx), None if y is None else y[idx],
                            list(class_names), _Names(name_of, idx),
-                           f"{source} {what} ({how})")
+                           f"{source} {what} ({how})", np.asarray(cut.rec[idx], dtype=np.int64))
 
     overwrite = (store / MANIFEST).is_file() and "recordings" in json.loads(
         (store / MANIFEST).read_text()).get("dataset", {})

@@ -53,6 +53,9 @@ class SplitSource:
                  all series in order (any block sizes: a block per series, or many series).
     labels:      (N,) int64 codes into class_names, or None.
     names:       N series names, or None (series named by their index).
+    groups:      (N,) int64 group of each series (the recording a window was cut from,
+                 SeriesSet.groups), or None; kept so that a validation split carved from
+                 the store keeps each group on one side (src.data.val_split).
     """
 
     lengths: np.ndarray
@@ -61,13 +64,14 @@ class SplitSource:
     class_names: list[str]
     names: Any
     source: str
+    groups: np.ndarray | None = None
 
     @classmethod
     def of(cls, s: SeriesSet) -> SplitSource:
         """A loader's (validated) set, or a packed store's split (repacking)."""
         return cls(np.asarray(s.lengths, dtype=np.int64), lambda: iter(s.series),
                    None if s.labels is None else np.asarray(s.labels, dtype=np.int64),
-                   list(s.class_names), s.names, s.source)
+                   list(s.class_names), s.names, s.source, getattr(s, "groups", None))
 
 
 def check_output(output: Path, overwrite: bool) -> None:
@@ -142,6 +146,11 @@ def _write_split(folder: Path, src: SplitSource, channels: int, dtype: np.dtype,
             raise DataError(f"{src.source}: series {_name(src, i)} has label code "
                             f"{int(labels[i])}; there are {k} class names (codes 0 to {k - 1})")
         np.save(folder / "labels.npy", labels)
+    if src.groups is not None:
+        groups = np.asarray(src.groups, dtype=np.int64)
+        if groups.shape != (n,):
+            raise DataError(f"{src.source}: {groups.size} groups for {n} series")
+        np.save(folder / "groups.npy", groups)
     if src.names is not None:
         np.save(folder / "names.npy", np.array([str(s).encode("utf-8") for s in src.names],
                                                dtype=np.bytes_))
@@ -149,7 +158,7 @@ def _write_split(folder: Path, src: SplitSource, channels: int, dtype: np.dtype,
         rounded.append(biggest)
     return {"n_series": n, "n_steps": total, "source": src.source,
             "class_names": list(src.class_names), "labelled": src.labels is not None,
-            "named": src.names is not None,
+            "named": src.names is not None, "grouped": src.groups is not None,
             "rounded_to_float32": changed}
 
 
