@@ -2,7 +2,8 @@
 
     python -m src.monitor run_dir=<run> input=<file.csv | file.parquet | file.npz | -> window=<steps>
                           [every=1] [threshold=<score>] [label_column=<name>] [nominal=<label>]
-                          [rate=<Hz>] [gap=<seconds>] [bad_rows=skip|error] [context=full|window]
+                          [calibrate=<nominal recording>] [rate=<Hz>] [gap=<seconds>]
+                          [bad_rows=skip|error] [context=full|window]
                           [time_column=...]
                           [columns=[a,b,c]] [data_key=data] [checkpoint=last.ckpt] [threads=1]
 
@@ -25,7 +26,12 @@ O(W) per scored window). They differ when the encoder's receptive field exceeds 
 (docs/usage_python.md, Streaming).
 
 Alarm rule: a score outside the stored 3-sigma bounds of the nominal train scores (as the
-offline evaluation decides), or threshold=X: a score above X. Channels are taken by name
+offline evaluation decides), or threshold=X: a score above X, or calibrate=<file>: a score
+outside the 3-sigma bounds of the scores of a nominal recording streamed the same way
+(window, every, context) first. The stored bounds come from whole training series encoded
+alone; a stream's windows, whose features see the whole past, need not score like them
+(on BorealTC the stored bounds alarm on most nominal windows: docs/performance.md), so
+calibrating on a nominal stretch of the robot's own stream is the usual mode. Channels are taken by name
 as src.encode takes them (the run's channel names; columns=[...] overrides); the time
 column (default: the run's dataset time_column, else "time") is used when present.
 

@@ -296,3 +296,34 @@ def test_monitor_context_window_scores_each_window_encoded_alone(scored_run, rep
     full = np.array([a["score"] for a in full])
     assert full[0] == pytest.approx(expected[0], abs=2e-6)  # the first window starts at 0
     assert np.abs(full[1:] - expected[1:]).max() > 1e-4  # later ones see their past
+
+
+def test_monitor_calibrated_on_a_nominal_replay_uses_its_3_sigma_bounds(
+        scored_run, replay, tmp_path, capsys):
+    """calibrate=<file>: the bounds are the 3-sigma rule on the scores of that replay's
+    windows, streamed as the input is; the alarms are the input's windows outside them."""
+    from src.evaluation.detector import three_sigma_bounds
+
+    nominal = replay[replay["label"] == "standing"].iloc[:300].drop(columns="label")
+    nominal = nominal.reset_index(drop=True)
+    nominal["time"] = np.round(np.arange(len(nominal)) * 0.1, 3)
+    calib, path = tmp_path / "nominal.csv", tmp_path / "replay.csv"
+    nominal.to_csv(calib, index=False)
+    replay.drop(columns="label").to_csv(path, index=False)
+    alarms, summary = _run([f"run_dir={scored_run}", f"input={path}", f"window={W}",
+                            f"every={EVERY}", f"calibrate={calib}"], capsys)
+    low, high = three_sigma_bounds(_offline_scores(scored_run, nominal))
+    assert summary["bounds"] == [pytest.approx(low, abs=1e-5), pytest.approx(high, abs=1e-5)]
+    assert (low, high) != pytest.approx(Detector.load(scored_run).bounds)
+    assert summary["rule"].startswith("score outside the 3-sigma bounds of the calibration")
+    scores = _offline_scores(scored_run, replay)
+    expected = np.flatnonzero((scores < low) | (scores > high))
+    assert [a["sample"] for a in alarms] == list(W - 1 + EVERY * expected)
+
+    from src.monitor import main
+
+    for extra, message in ((["threshold=1.0", f"calibrate={calib}"], "give one"),
+                           (["calibrate=-"], "must be a file"),
+                           ([f"calibrate={tmp_path / 'none.csv'}"], "not found")):
+        with pytest.raises(SystemExit, match=message):
+            main([f"run_dir={scored_run}", f"input={path}", f"window={W}", *extra])

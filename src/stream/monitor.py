@@ -103,6 +103,8 @@ class Monitor:
     source: str = "input"
     emit: Callable[[dict[str, Any]], None] = print
     crop: Callable[[np.ndarray], np.ndarray] | None = None
+    on_scores: Callable[[np.ndarray], None] | None = None  # gets every batch of scores
+    calibrated: str | None = None  # the calibration replay the detector's bounds come from
     counts: Counts = field(default_factory=Counts)
 
     def __post_init__(self) -> None:
@@ -219,6 +221,8 @@ class Monitor:
     def _score(self, z: np.ndarray, lines: list[int], encoded: np.ndarray,
                times: list[float] | None) -> None:
         scores = self.detector.score(z)
+        if self.on_scores is not None:
+            self.on_scores(scores)
         self.counts.windows += len(scores)
         low, high = self.detector.bounds
         alarm = scores > self.threshold if self.threshold is not None else \
@@ -247,6 +251,8 @@ class Monitor:
             "gaps_reset": c.gaps, "series": c.series + (1 if c.encoded else 0),
             "window": self.window, "every": self.every,
             "rule": (f"score > {self.threshold}" if self.threshold is not None
+                     else f"score outside the 3-sigma bounds of the calibration replay "
+                          f"{self.calibrated}" if self.calibrated is not None
                      else "score outside the stored 3-sigma bounds"),
             "bounds": [round(b, 6) for b in self.detector.bounds],
             "seconds": round(seconds, 3),

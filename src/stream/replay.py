@@ -15,8 +15,9 @@ ARGS: dict[str, Any] = {"run_dir": None, "input": None, "window": None, "every":
                         "threshold": None, "label_column": None, "nominal": None,
                         "rate": None, "gap": None, "bad_rows": "skip", "time_column": None,
                         "columns": None, "data_key": None, "checkpoint": None, "threads": 1,
-                        "context": "full"}
-TEXT = ("run_dir", "input", "label_column", "nominal", "time_column", "data_key", "checkpoint")
+                        "context": "full", "calibrate": None}
+TEXT = ("run_dir", "input", "label_column", "nominal", "time_column", "data_key", "checkpoint",
+        "calibrate")
 USAGE = ("usage: python -m src.monitor run_dir=<run> input=<file.csv | file.parquet | "
          "file.npz | -> window=<steps> [every=1] (--help for the rest)")
 
@@ -58,6 +59,11 @@ def parse_args(argv: list[str]) -> dict[str, Any]:
     th = args["threshold"]
     if th is not None and (isinstance(th, bool) or not isinstance(th, int | float)):
         raise DataError(f"threshold={th!r}: must be a number (an anomaly score)")
+    if th is not None and args["calibrate"] is not None:
+        raise DataError("threshold= and calibrate= both set the alarm rule: give one")
+    if args["calibrate"] == "-":
+        raise DataError("calibrate=-: the calibration replay must be a file (standard input "
+                        "is the monitored stream)")
     if args["context"] not in ("full", "window"):
         raise DataError(f"context={args['context']!r}: choose full (the streaming windowed "
                         "max, O(1) per sample) or window (each scored window encoded alone)")
@@ -97,32 +103,70 @@ def monitor_run(args: dict[str, Any], out=None) -> dict[str, Any]:
             "columns": args["columns"], "label_column": args["label_column"],
             "time_column": args["time_column"] or defaults.get("time_column") or "time"}
     source = "stdin" if args["input"] == "-" else str(Path(str(args["input"])).expanduser())
+    data_key = args["data_key"] or defaults.get("data_key") or "data"
+    if args["calibrate"] is not None:
+        detector = _calibrated(model, detector, args, pick, data_key, mon)
     monitor = mon.Monitor(stream, detector, every=int(args["every"]),
                           threshold=args["threshold"], gap=args["gap"], rate=args["rate"],
                           bad_rows=args["bad_rows"], nominal=args["nominal"], source=source,
                           emit=lambda e: mon.emit_json(e, out),
                           crop=(lambda w: model.encode(list(w))) if args["context"] == "window"
-                          else None)
-    n = stream.in_channels
-    if args["input"] == "-":
-        batches = mon.read_csv(sys.stdin, source, n, batch=1, **pick)
-        summary = mon.replay(monitor, batches)
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise DataError(f"{path} not found: input must be a CSV, Parquet or .npz file, "
-                            "or - for CSV rows on standard input")
-        suffix = path.suffix.lower()
-        if suffix == ".csv":
-            with open(path, newline="") as f:
-                summary = mon.replay(monitor, mon.read_csv(f, source, n, **pick))
-        elif suffix == ".parquet":
-            summary = mon.replay(monitor, mon.read_parquet(path, n, **pick))
-        elif suffix == ".npz":
-            summary = mon.replay(monitor, mon.read_npz(
-                path, n, args["data_key"] or defaults.get("data_key") or "data"))
-        else:
-            raise DataError(f"{path}: unknown input type {path.suffix!r}; expected .csv, "
-                            ".parquet, .npz or -")
+                          else None, calibrated=args["calibrate"])
+    summary = _replay(monitor, args["input"], source, pick, data_key, mon)
     mon.emit_json(summary, out)
     return summary
+
+
+def _replay(monitor: Any, input: str, source: str, pick: dict[str, Any], data_key: str,
+            mon: Any) -> dict[str, Any]:
+    """Feed `input` (a file, or - for CSV rows on standard input) through `monitor`; its
+    summary."""
+    n = monitor.stream.in_channels
+    if input == "-":
+        return mon.replay(monitor, mon.read_csv(sys.stdin, source, n, batch=1, **pick))
+    path = Path(source)
+    if not path.is_file():
+        raise DataError(f"{path} not found: input must be a CSV, Parquet or .npz file, "
+                        "or - for CSV rows on standard input")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        with open(path, newline="") as f:
+            return mon.replay(monitor, mon.read_csv(f, source, n, **pick))
+    if suffix == ".parquet":
+        return mon.replay(monitor, mon.read_parquet(path, n, **pick))
+    if suffix == ".npz":
+        return mon.replay(monitor, mon.read_npz(path, n, data_key))
+    raise DataError(f"{path}: unknown input type {path.suffix!r}; expected .csv, .parquet, "
+                    ".npz or -")
+
+
+def _calibrated(model: Any, detector: Any, args: dict[str, Any], pick: dict[str, Any],
+                data_key: str, mon: Any) -> Any:
+    """The detector with its bounds recomputed by the 3-sigma rule on the scores of a
+    nominal replay (`calibrate=<file>`), streamed exactly as the monitored input will be
+    (same window, every, context): the stored bounds come from whole training series
+    encoded alone, which a stream's windows need not resemble (docs/usage_python.md)."""
+    import dataclasses
+
+    import numpy as np
+
+    from src.evaluation.detector import three_sigma_bounds
+    from src.models.streaming import StreamingEncoder
+
+    source = str(Path(str(args["calibrate"])).expanduser())
+    stream = StreamingEncoder.from_tsrep(model, window=int(args["window"]))
+    scores: list[float] = []
+    calib = mon.Monitor(stream, detector, every=int(args["every"]), gap=args["gap"],
+                        rate=args["rate"], bad_rows=args["bad_rows"], source=source,
+                        emit=lambda e: None, crop=(lambda w: model.encode(list(w)))
+                        if args["context"] == "window" else None, on_scores=scores.extend)
+    _replay(calib, source, source, pick, data_key, mon)  # the input's columns
+
+    if len(scores) < 2:
+        raise DataError(f"calibrate={source}: {len(scores)} windows scored; the calibration "
+                        f"replay needs at least 2 windows of {args['window']} samples")
+    bounds = three_sigma_bounds(np.asarray(scores))
+    print(f"calibrate: {len(scores)} nominal windows of {source} give the bounds "
+          f"[{bounds[0]:.6g}, {bounds[1]:.6g}] (stored: [{detector.bounds[0]:.6g}, "
+          f"{detector.bounds[1]:.6g}])", file=sys.stderr, flush=True)
+    return dataclasses.replace(detector, bounds=bounds)
