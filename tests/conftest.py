@@ -49,9 +49,8 @@ def small_encoder():
 
 # A tiny TS-Rep run on BasicMotions (6 channels x 100 steps), made once per session by the
 # real CLI, for the tests of what uses a finished run (encode, API, export).
-TINY_RUN_ARGS = ["dataset=basicmotions", "trainer.max_steps=6", "model.encoder.channels=8",
-                 "model.encoder.depth=3", "model.encoder.reduced_size=8",
-                 "model.encoder.out_dim=4", "dataset.batch_size=8", "eval.after_train=false",
+TINY_RUN_ARGS = ["dataset=basicmotions", "model/encoder=small_cnn", "trainer.max_steps=6",
+                 "dataset.batch_size=8", "eval.after_train=false",
                  "callbacks.clusterability=null", "threads=1"]
 
 

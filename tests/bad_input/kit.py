@@ -24,9 +24,8 @@ from tests.conftest import compose_cfg
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
-TINY = ["trainer.max_steps=4", "model.encoder.channels=8", "model.encoder.depth=3",
-        "model.encoder.reduced_size=8", "model.encoder.out_dim=4", "dataset.batch_size=8",
-        "threads=1", "callbacks.clusterability=null"]
+TINY = ["model/encoder=small_cnn", "trainer.max_steps=4", "dataset.batch_size=8", "threads=1",
+        "callbacks.clusterability=null"]
 API_TINY = dict(max_steps=2, progress=False, threads=1)
 RUN_CHANNELS = 6  # the trained_run fixture: BasicMotions, 6 channels
 OFFSET = 1e8
