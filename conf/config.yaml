@@ -33,6 +33,9 @@ hparams:
   objective: cluster_test/nmi  # or classify/acc, anomaly/auroc, cluster_test/dbi (minimize) ...
   direction: maximize          # maximize | minimize (checked against the metric)
   final: false                 # true: retrain the best configuration on all of train, score on test
+  storage: null                # the study's RDB URL; null: sqlite:///<sweep dir>/optuna.db
+  study: null                  # set per trial by the sweeper (src.experiments.optuna_sweeper)
+  trial: null                  # the Optuna trial number, set per trial by the sweeper
 
 # Continue the run in hydra.run.dir from checkpoints/last.ckpt (its saved config is reused).
 resume: false

@@ -14,3 +14,4 @@ hydra:
   sweeper:
     params:
       model.featurizer.window: choice(0.05, 0.1, 0.2, 0.5, 1.0)
+      trainer.max_steps: null                      # no training: no training budget

@@ -1,5 +1,6 @@
 # @package _global_
-# The GRU VAE's search space: learning rate, KL weight beta, GRU width, batch size, L.
+# The GRU VAE's search space: learning rate, KL weight beta, GRU width and depth, batch
+# size, L, and the training steps (common.yaml's capped choice).
 defaults:
   - common
   - override /model: incr_vae
@@ -16,3 +17,4 @@ hydra:
       model.encoder.hidden_size: choice(32, 64, 128, 256)
       dataset.batch_size: choice(8, 16, 32, 64)
       model.encoder.out_dim: choice(50, 100, 200)
+      model.encoder.num_layers: choice(1, 2)       # GRU depth (hidden_size: its width)

@@ -1,5 +1,6 @@
 # @package _global_
-# T-Loss's search space: learning rate, negatives per anchor K, batch size, L.
+# T-Loss's search space: learning rate, negatives per anchor K, batch size, L, the causal
+# CNN's depth and width, and the training steps (common.yaml's capped choice).
 defaults:
   - common
   - override /model: tloss
@@ -15,3 +16,5 @@ hydra:
       model.sampler.n_negatives: choice(1, 2, 5, 10, 20)
       dataset.batch_size: choice(8, 16, 32, 64)
       model.encoder.out_dim: choice(50, 100, 200)
+      model.encoder.depth: choice(4, 6, 10)        # causal CNN blocks
+      model.encoder.channels: choice(20, 40, 80)   # their width

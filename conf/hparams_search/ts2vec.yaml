@@ -1,6 +1,7 @@
 # @package _global_
 # TS2Vec's search space: learning rate, instance/temporal weight alpha, the timestamp mask's
-# keep probability, hidden width, batch size, L.
+# keep probability, hidden width and depth, batch size, L, and the training steps
+# (common.yaml's capped choice).
 defaults:
   - common
   - override /model: ts2vec
@@ -18,3 +19,4 @@ hydra:
       model.encoder.hidden_dim: choice(32, 64, 128)
       dataset.batch_size: choice(8, 16, 32, 64)
       model.encoder.out_dim: choice(50, 100, 200)
+      model.encoder.depth: choice(4, 6, 10)        # dilated conv blocks (hidden_dim: their width)

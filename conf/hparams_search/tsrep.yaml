@@ -1,6 +1,7 @@
 # @package _global_
 # TS-Rep's search space: learning rate, crop range (fractions of the series' length), the
-# NN-positive probability p and its warm-up, batch size, representation size L.
+# NN-positive probability p and its warm-up, batch size, representation size L, the causal
+# CNN's depth and width, and the training steps (common.yaml's capped choice).
 #   python -m src.train -m hparams_search=tsrep dataset=<name>
 defaults:
   - common
@@ -20,3 +21,5 @@ hydra:
       model.bank.warmup_epochs: int(interval(0, 100))
       dataset.batch_size: choice(8, 16, 32, 64)
       model.encoder.out_dim: choice(50, 100, 200)
+      model.encoder.depth: choice(4, 6, 10)        # causal CNN blocks
+      model.encoder.channels: choice(20, 40, 80)   # their width

@@ -1,23 +1,22 @@
-"""Hyperparameter search with Hydra's Optuna sweeper: the job side and the sweep's end.
+"""Hyperparameter search on the project's Optuna sweeper: the job side and the sweep's end.
 
     python -m src.train -m hparams_search=<method> dataset=<name> [hydra.sweeper.n_trials=N]
 
 conf/hparams_search/<method>.yaml holds a method's search space (hydra.sweeper.params) on top
-of conf/hparams_search/common.yaml: the Optuna sweeper (TPE seeded by `seed`), the budget
-(`hydra.sweeper.n_trials`, the same for every method), `dataset.val_fraction` (the
-validation split that replaces the test set: src/data/val_split.py) and SearchCallback.
+of conf/hparams_search/common.yaml: the sweeper (src.experiments.optuna_sweeper: TPE seeded
+by `seed`, a persistent study in <sweep dir>/optuna.db, a median pruner), the budget
+(`hydra.sweeper.n_trials` and `hparams.max_steps`, the same for every method),
+`dataset.val_fraction` (the validation split that replaces the test set:
+src/data/val_split.py), the pruning callback (src.callbacks.pruning) and SearchCallback.
 
-Each trial is one run of src.train in <sweep dir>/trial<k>. Before training, check_search
-refuses a search that could read the test set or name an objective the run does not compute;
-after it, `objective` gives the sweeper metrics.json[hparams.objective] (NaN, a failed trial
-for Optuna, when the metric is undefined). At the end SearchCallback writes
-best_overrides.txt (a ready-to-run override line), best_config.yaml, and with
-`hparams.final=true` retrains that line on the whole training set, scored on test, in
-<sweep dir>/best_final.
-
-Pruning: Hydra's Optuna sweeper launches each trial as an opaque job and only tells Optuna
-its return value, so a job cannot report intermediate values or be stopped by a pruner
-(docs/experiments.md, Hyperparameter search).
+Each trial is one run of src.train in <sweep dir>/trial<k>, k its Optuna trial number
+(hparams.trial). Before training, check_search refuses a search that could read the test set
+or name an objective the run does not compute; after it, `objective` gives the sweeper
+metrics.json[hparams.objective] (NaN, a failed trial for Optuna, when the metric is
+undefined). At the end SearchCallback writes best_overrides.txt (a ready-to-run override
+line), best_config.yaml, and with `hparams.final=true` retrains that line on the whole
+training set, scored on test, in <sweep dir>/best_final. A pruned trial (metrics.json
+pruned_at_step) is never the best: it trained fewer steps than its configuration says.
 
 train.py hooks: main() calls `check_search(cfg, run_dir)` first and returns
 `objective(cfg, run_dir)`.
@@ -27,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -37,6 +37,7 @@ import yaml
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from src.callbacks.pruning import PRUNED_KEY
 from src.evaluation.metrics import lower_is_better
 from src.io.commands import python
 from src.run.config_checks import ConfigError
@@ -45,7 +46,7 @@ from src.run.layout import RunDir, summary_line
 BEST_OVERRIDES = "best_overrides.txt"
 BEST_CONFIG = "best_config.yaml"
 FINAL_DIR = "best_final"
-OPTUNA_RESULTS = "optimization_results.yaml"  # written by the Optuna sweeper
+OPTUNA_RESULTS = "optimization_results.yaml"  # written by src.experiments.optuna_sweeper
 # Overrides of a trial that belong to the search, not to the configuration it found.
 SEARCH_KEYS = ("hparams_search", "hparams.", "hydra.", "dataset.val_fraction",
                "dataset.val_seed")
@@ -137,10 +138,12 @@ class Trial:
     direction: str
     model_choice: str | None
     notes: dict[str, Any] = field(default_factory=dict)
+    pruned_at: int | None = None  # the step the pruner stopped it at
 
     @property
     def complete(self) -> bool:
-        return self.value is not None and math.isfinite(self.value)
+        """A finite value of a trial that ran to its end (not pruned)."""
+        return self.pruned_at is None and self.value is not None and math.isfinite(self.value)
 
 
 def _split(override: str) -> tuple[str, str]:
@@ -148,10 +151,30 @@ def _split(override: str) -> tuple[str, str]:
     return key.lstrip("+~"), value
 
 
+SWEEP = re.compile(r"^(choice|range|interval|int|float|tag|shuffle|sort)\(")
+
+
+def _swept(hydra: dict[str, Any], sweep_dir: str | Path) -> set[str]:
+    """The keys a search sampled: hydra.sweeper.params' (null dropped) and the command line's
+    sweeps (<sweep dir>/multirun.yaml), less the keys the command line fixed."""
+    keys = {k for k, v in ((hydra.get("sweeper") or {}).get("params") or {}).items()
+            if v is not None}
+    path = Path(sweep_dir) / "multirun.yaml"
+    if path.is_file():
+        task = ((yaml.safe_load(path.read_text()).get("hydra") or {}).get("overrides")
+                or {}).get("task") or []
+        for o in task:
+            key, value = _split(o)
+            (keys.add if SWEEP.match(value.strip()) else keys.discard)(key)
+    return keys
+
+
 def read_trials(sweep_dir: str | Path) -> list[Trial]:
     """The trials of a search folder (every <sweep dir>/*/ with .hydra/hydra.yaml and
-    hparams.search in its run config), by job number; value None for a trial that left no
-    finite objective. params are the trial's values of the swept keys."""
+    hparams.search in its run config), by trial number (hparams.trial; Hydra's job number
+    for a folder of the old sweeper); value None for a trial that left no finite objective
+    (a trial killed while training among them). params are the trial's values of the swept
+    keys."""
     trials = []
     for hydra_file in sorted(Path(sweep_dir).glob("*/.hydra/hydra.yaml")):
         folder = hydra_file.parents[1]
@@ -163,26 +186,31 @@ def read_trials(sweep_dir: str | Path) -> list[Trial]:
             continue
         hydra = yaml.safe_load(hydra_file.read_text())["hydra"]
         overrides = list(yaml.safe_load((folder / ".hydra" / "overrides.yaml").read_text()))
-        swept = set((hydra.get("sweeper") or {}).get("params") or {})
+        swept = _swept(hydra, sweep_dir)
         params = {}
         for o in overrides:
             key, value = _split(o)
             if key in swept:
                 params[key] = yaml.safe_load(value)
-        value = None
+        value, pruned = None, None
         metrics_path = RunDir(folder).metrics
         if metrics_path.is_file():
-            v = json.loads(metrics_path.read_text()).get(cfg.hparams.objective)
+            metrics = json.loads(metrics_path.read_text())
+            v = metrics.get(cfg.hparams.objective)
             value = float(v) if isinstance(v, int | float) else None
-        trials.append(Trial(int(hydra["job"]["num"]), folder, overrides, params, value,
+            pruned = metrics.get(PRUNED_KEY)
+        number = OmegaConf.select(cfg, "hparams.trial", default=None)
+        trials.append(Trial(int(hydra["job"]["num"] if number is None else number), folder,
+                            overrides, params, value,
                             str(cfg.hparams.objective), str(cfg.hparams.direction),
-                            (hydra.get("runtime") or {}).get("choices", {}).get("model")))
+                            (hydra.get("runtime") or {}).get("choices", {}).get("model"),
+                            pruned_at=None if pruned is None else int(pruned)))
     return sorted(trials, key=lambda t: t.number)
 
 
 def best_trial(trials: list[Trial]) -> Trial:
-    """The complete trial with the best value (the first one on a tie). Raises SearchError
-    when no trial completed."""
+    """The complete (not pruned) trial with the best value (the first one on a tie). Raises
+    SearchError when no trial completed."""
     done = [t for t in trials if t.complete]
     if not done:
         raise SearchError("no trial of this search has a value of its objective")
@@ -213,6 +241,7 @@ def write_best(sweep_dir: str | Path) -> tuple[Trial, list[str]]:
         "trial": best.number, "folder": str(best.folder), "params": best.params,
         "overrides": line, "command": "python -m src.train " + " ".join(line),
         "trials": len(trials), "complete": sum(t.complete for t in trials),
+        "pruned": sum(t.pruned_at is not None for t in trials),
     }
     (sweep_dir / BEST_CONFIG).write_text(yaml.safe_dump(summary, sort_keys=False))
     return best, line
@@ -234,6 +263,21 @@ def final_retrain(sweep_dir: str | Path, line: list[str],
     return json.loads(RunDir(run_dir).metrics.read_text())
 
 
+def unfinished_trials(sweep_dir: str | Path) -> int:
+    """The trials RUNNING or WAITING in the study named by <sweep dir>/optimization_results.yaml
+    (0 when there is none: a folder of the old sweeper)."""
+    path = Path(sweep_dir) / OPTUNA_RESULTS
+    saved = yaml.safe_load(path.read_text()) if path.is_file() else None
+    if not saved or "storage" not in saved:
+        return 0
+    import optuna
+    from optuna.trial import TrialState
+
+    study = optuna.load_study(study_name=saved["study"], storage=saved["storage"])
+    return len(study.get_trials(deepcopy=False,
+                                states=(TrialState.RUNNING, TrialState.WAITING)))
+
+
 class SearchCallback(Callback):
     """At the end of a search (hydra.callbacks.search in conf/hparams_search/common.yaml):
     write best_overrides.txt and best_config.yaml into the sweep folder, print them, and
@@ -253,6 +297,11 @@ class SearchCallback(Callback):
         if not OmegaConf.select(config, "hparams.final", default=False):
             print(f"search: to score it on test: {python()} -m src.train $(cat "
                   f"{sweep_dir / BEST_OVERRIDES})", flush=True)
+            return
+        busy = unfinished_trials(sweep_dir)
+        if busy:  # another worker of the study: the last one to end retrains
+            print(f"search: {busy} trials of the study are still running or queued (another "
+                  "worker); the final retrain is left to the worker that ends last", flush=True)
             return
         try:
             metrics = final_retrain(sweep_dir, line,

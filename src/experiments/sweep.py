@@ -245,6 +245,8 @@ def missing(run_dir: str | Path, cfg: DictConfig | None = None) -> list[str]:
     absent = sorted(required_keys(cfg) - set(metrics) - set(metrics.get("skipped_metrics") or {}))
     if absent:
         return absent
+    if metrics.get("pruned_at_step") is not None:
+        return [f"pruned at step {metrics['pruned_at_step']} by the search's pruner"]
     max_steps = int(cfg.trainer.get("max_steps", -1) or -1)
     if is_learned(cfg) and max_steps > 0 and int(metrics["steps"] or 0) < max_steps:
         return [f"steps {metrics['steps']} < trainer.max_steps {max_steps}"]
@@ -429,6 +431,11 @@ class SweepCallback(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
+
+        from src.experiments.optuna_sweeper import PLUGIN, register_plugin
+
+        if OmegaConf.select(config, "hydra.sweeper._target_") == PLUGIN:
+            register_plugin()  # before Hydra instantiates the sweeper (it calls us first)
 
         self.new_sweep_dir = not Path(str(config.hydra.sweep.dir)).exists()
         record_source(config.hydra.sweep.dir)
