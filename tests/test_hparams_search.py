@@ -424,3 +424,24 @@ def test_the_sweeper_is_registered_with_hydra_under_its_config_name():
     assert f"{cls.__module__}.{cls.__name__}" == PLUGIN and issubclass(cls, StudySweeper)
     assert Plugins.instance().class_name_to_class[PLUGIN] is cls
     assert getattr(importlib.import_module(cls.__module__), cls.__name__) is cls
+
+
+def test_no_pruner_means_no_pruning(tmp_path):
+    """hparams.pruner=null: the job's trial never prunes (optuna.load_study(pruner=None)
+    would give Optuna's default MedianPruner; a search with hparams.pruner=null pruned)."""
+    import optuna
+
+    from src.callbacks.pruning import load_trial
+
+    storage = f"sqlite:///{tmp_path / 'optuna.db'}"
+    study = optuna.create_study(study_name="s", storage=storage, direction="maximize")
+    for value in (0.9, 0.9, 0.9):  # finished trials with good values at every step
+        t = study.ask()
+        for step in (100, 200, 300):
+            t.report(value, step)
+        study.tell(t, value)
+    bad = study.ask()
+    for pruner, prunes in ((None, False), (optuna.pruners.MedianPruner(0, 0), True)):
+        trial = load_trial(storage, "s", bad.number, pruner)
+        trial.report(0.1, 300)
+        assert bool(trial.should_prune()) is prunes, pruner

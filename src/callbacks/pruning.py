@@ -40,7 +40,9 @@ def load_trial(storage: str, study: str, trial: int, pruner: Any = None) -> Any:
 
     kwargs = {"connect_args": {"timeout": 120}} if storage.startswith("sqlite") else {}
     rdb = optuna.storages.RDBStorage(storage, engine_kwargs=kwargs)  # workers share SQLite
-    s = optuna.load_study(study_name=study, storage=rdb, pruner=pruner)
+    # None would give Optuna's default, a MedianPruner: no pruner means no pruning
+    s = optuna.load_study(study_name=study, storage=rdb,
+                          pruner=pruner if pruner is not None else optuna.pruners.NopPruner())
     trial_id = s._storage.get_trial_id_from_study_id_trial_number(s._study_id, int(trial))
     return optuna.trial.Trial(s, trial_id)
 
