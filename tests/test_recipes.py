@@ -5,12 +5,30 @@ search path) and trained and scored by the unchanged src.train."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from tests.conftest import train_cli
 
 TINY = ["trainer.max_steps=4", "model.encoder.channels=8", "model.encoder.depth=2",
         "model.encoder.reduced_size=8", "model.encoder.out_dim=4", "dataset.batch_size=8",
         "threads=1", "callbacks.clusterability=null", "eval.plots=false"]
+
+
+def _train_outside(tmp_path, monkeypatch, module: tuple[str, str], config: tuple[str, str],
+                   *args: str) -> tuple[dict, Path]:
+    """Write `module` (name, source) on PYTHONPATH and `config` (conf/<group>/<name>.yaml,
+    text) on Hydra's search path, train the unchanged src.train with `args` and the tiny
+    settings; -> (metrics.json, the run folder)."""
+    (tmp_path / f"{module[0]}.py").write_text(module[1])
+    yaml = tmp_path / "conf" / config[0]
+    yaml.parent.mkdir(parents=True)
+    yaml.write_text(config[1])
+    run = tmp_path / "run"
+    monkeypatch.syspath_prepend(str(tmp_path))  # the module importable, as by PYTHONPATH
+    res = train_cli(f"hydra.searchpath=[file://{tmp_path / 'conf'}]", *args, *TINY,
+                    f"hydra.run.dir={run}")
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads((run / "metrics.json").read_text()), run
 
 
 NEW_METHOD = '''
@@ -74,15 +92,8 @@ def test_a_new_method_is_its_loss_views_system_and_config(tmp_path, monkeypatch)
     """docs/architecture.md's worked example, for real: a method written outside src/ and
     conf/ (its module on PYTHONPATH, its config on Hydra's search path) trains, checkpoints
     and is scored by the unchanged src.train."""
-    (tmp_path / "newmethod.py").write_text(NEW_METHOD)
-    (tmp_path / "conf" / "model").mkdir(parents=True)
-    (tmp_path / "conf" / "model" / "ntxent.yaml").write_text(NEW_CONFIG)
-    run = tmp_path / "run"
-    monkeypatch.syspath_prepend(str(tmp_path))  # newmethod.py importable, as by PYTHONPATH
-    res = train_cli(f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "model=ntxent", *TINY,
-                    f"hydra.run.dir={run}")
-    assert res.returncode == 0, res.stderr[-3000:]
-    metrics = json.loads((run / "metrics.json").read_text())
+    metrics, run = _train_outside(tmp_path, monkeypatch, ("newmethod", NEW_METHOD),
+                                  ("model/ntxent.yaml", NEW_CONFIG), "model=ntxent")
     assert metrics["model"] == "ntxent" and metrics["steps"] == 4
     assert {"cluster/nmi", "anomaly/auroc", "classify/acc"} <= set(metrics)
     assert (run / "checkpoints" / "last.ckpt").is_file()
@@ -126,15 +137,8 @@ def test_a_new_dataset_is_its_loader_and_config(tmp_path, monkeypatch):
     """The loader returns Splits of SeriesSets; the config names it and its batch sizes.
     Without an `eval` block the dataset gets the defaults of src.evaluation.metrics
     (clusterability and classification; no anomaly detection)."""
-    (tmp_path / "waves.py").write_text(NEW_DATASET)
-    (tmp_path / "conf" / "dataset").mkdir(parents=True)
-    (tmp_path / "conf" / "dataset" / "waves.yaml").write_text(DATASET_CONFIG)
-    run = tmp_path / "run"
-    monkeypatch.syspath_prepend(str(tmp_path))
-    res = train_cli(f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "dataset=waves", *TINY,
-                    f"hydra.run.dir={run}")
-    assert res.returncode == 0, res.stderr[-3000:]
-    metrics = json.loads((run / "metrics.json").read_text())
+    metrics, _ = _train_outside(tmp_path, monkeypatch, ("waves", NEW_DATASET),
+                                ("dataset/waves.yaml", DATASET_CONFIG), "dataset=waves")
     assert metrics["dataset"] == "waves" and metrics["steps"] == 4
     assert {"cluster/nmi", "cluster_test/dbi", "classify/acc"} <= set(metrics)
     assert not any(k.startswith("anomaly/") for k in metrics)
@@ -170,15 +174,9 @@ eval:
 def test_a_new_metric_is_a_function_and_a_config_entry(tmp_path, monkeypatch):
     """eval.metrics.<prefix>: a function of the representations -> {name: number}, recorded
     as <prefix>/<name> beside the built-in tasks' keys."""
-    (tmp_path / "mymetrics.py").write_text(NEW_METRIC)
-    (tmp_path / "conf" / "experiment").mkdir(parents=True)
-    (tmp_path / "conf" / "experiment" / "centroid.yaml").write_text(METRIC_CONFIG)
-    run = tmp_path / "run"
-    monkeypatch.syspath_prepend(str(tmp_path))
-    res = train_cli(f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "experiment=centroid",
-                    "dataset=basicmotions", *TINY, f"hydra.run.dir={run}")
-    assert res.returncode == 0, res.stderr[-3000:]
-    metrics = json.loads((run / "metrics.json").read_text())
+    metrics, _ = _train_outside(tmp_path, monkeypatch, ("mymetrics", NEW_METRIC),
+                                ("experiment/centroid.yaml", METRIC_CONFIG),
+                                "experiment=centroid", "dataset=basicmotions")
     assert metrics["centroid/classes"] == 4.0
     assert 0.0 <= metrics["centroid/acc"] <= 1.0
     assert {"cluster/nmi", "anomaly/auroc", "classify/acc"} <= set(metrics)

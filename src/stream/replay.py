@@ -106,15 +106,22 @@ def monitor_run(args: dict[str, Any], out=None) -> dict[str, Any]:
     data_key = args["data_key"] or defaults.get("data_key") or "data"
     if args["calibrate"] is not None:
         detector = _calibrated(model, detector, args, pick, data_key, mon)
-    monitor = mon.Monitor(stream, detector, every=int(args["every"]),
-                          threshold=args["threshold"], gap=args["gap"], rate=args["rate"],
-                          bad_rows=args["bad_rows"], nominal=args["nominal"], source=source,
-                          emit=lambda e: mon.emit_json(e, out),
-                          crop=(lambda w: model.encode(list(w))) if args["context"] == "window"
-                          else None, calibrated=args["calibrate"])
+    monitor = _monitor(mon, args, model, stream, detector, source,
+                       emit=lambda e: mon.emit_json(e, out), threshold=args["threshold"],
+                       nominal=args["nominal"], calibrated=args["calibrate"])
     summary = _replay(monitor, args["input"], source, pick, data_key, mon)
     mon.emit_json(summary, out)
     return summary
+
+
+def _monitor(mon: Any, args: dict[str, Any], model: Any, stream: Any, detector: Any,
+             source: str, **extra: Any) -> Any:
+    """A src.stream.monitor.Monitor with the streaming settings of `args` (every, gap, rate,
+    bad_rows, context), shared by the monitored input and its calibration replay."""
+    crop = (lambda w: model.encode(list(w))) if args["context"] == "window" else None
+    return mon.Monitor(stream, detector, every=int(args["every"]), gap=args["gap"],
+                       rate=args["rate"], bad_rows=args["bad_rows"], source=source, crop=crop,
+                       **extra)
 
 
 def _replay(monitor: Any, input: str, source: str, pick: dict[str, Any], data_key: str,
@@ -156,10 +163,8 @@ def _calibrated(model: Any, detector: Any, args: dict[str, Any], pick: dict[str,
     source = str(Path(str(args["calibrate"])).expanduser())
     stream = StreamingEncoder.from_tsrep(model, window=int(args["window"]))
     scores: list[float] = []
-    calib = mon.Monitor(stream, detector, every=int(args["every"]), gap=args["gap"],
-                        rate=args["rate"], bad_rows=args["bad_rows"], source=source,
-                        emit=lambda e: None, crop=(lambda w: model.encode(list(w)))
-                        if args["context"] == "window" else None, on_scores=scores.extend)
+    calib = _monitor(mon, args, model, stream, detector, source, emit=lambda e: None,
+                     on_scores=scores.extend)
     _replay(calib, source, source, pick, data_key, mon)  # the input's columns
 
     if len(scores) < 2:
