@@ -7,6 +7,8 @@ it (blank lines between are allowed; the comment does not render):
     <!-- table: python -m src.report results/methods --where dataset=basicmotions -->
     | configuration | dataset | runs | ... |
 
+or by `python -m src.tuned table --dataset <name>` (the tuned comparison, src.tuned).
+
 The command is parsed with src.experiments.report's own command line (paths relative to the repository
 root) and its table is rebuilt from the records alone, exactly as `src.experiments.report` writes it into
 report.md. Every pasted line must equal the rebuilt one. A report table (a header starting
@@ -24,12 +26,13 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from src.experiments import report
+from src.experiments import report, tuned
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_FILES = ("README.md", "docs/results.md")
 MARKER = re.compile(r"^<!--\s*table:\s*(.*?)\s*-->\s*$")
 COMMAND = "python -m src.report"
+TUNED = "python -m src.tuned table"  # the tuned comparison's tables (src.tuned)
 REPORT_HEADER = "| configuration | dataset | runs |"
 
 
@@ -54,9 +57,9 @@ def find_tables(lines: list[str], name: str) -> tuple[list[Pasted], list[str]]:
         if not hit:
             continue
         command = hit.group(1)
-        if not command.startswith(COMMAND):
-            problems.append(f"{name}:{i + 1}: the marker's command is not `{COMMAND} ...`: "
-                            f"{command!r}")
+        if not command.startswith((COMMAND, TUNED)):
+            problems.append(f"{name}:{i + 1}: the marker's command is not `{COMMAND} ...` "
+                            f"or `{TUNED} ...`: {command!r}")
             continue
         start = i + 1
         while start < len(lines) and not lines[start].strip():
@@ -67,7 +70,8 @@ def find_tables(lines: list[str], name: str) -> tuple[list[Pasted], list[str]]:
         stop = start
         while stop < len(lines) and lines[stop].startswith("|"):
             stop += 1
-        found.append(Pasted(i, shlex.split(command[len(COMMAND):]), start, stop))
+        found.append(Pasted(i, shlex.split(command[len(COMMAND):]) if command.startswith(COMMAND)
+                            else [TUNED, *shlex.split(command[len(TUNED):])], start, stop))
         marked.add(start)
     for i, line in enumerate(lines):
         if line.startswith(REPORT_HEADER) and i not in marked:
@@ -78,7 +82,10 @@ def find_tables(lines: list[str], name: str) -> tuple[list[Pasted], list[str]]:
 
 def rebuild(argv: list[str], root: Path = ROOT) -> list[str]:
     """The table lines that `python -m src.report <argv>` writes into report.md, built from
-    the records (or run folders) alone, writing nothing. Folder paths are relative to root."""
+    the records (or run folders) alone, writing nothing. Folder paths are relative to root.
+    argv starting with TUNED: the lines of `python -m src.tuned table <the rest>`."""
+    if argv and argv[0] == TUNED:
+        return tuned.table_lines(argv[1:], root)
     args = report.parser().parse_args(argv)
     folder = args.folder if args.folder.is_absolute() else root / args.folder
     if not folder.is_dir():
@@ -87,6 +94,13 @@ def rebuild(argv: list[str], root: Path = ROOT) -> list[str]:
     rows = report.group(runs, folder, tuple(args.over))
     wanted = [m for m in args.metrics.split(",") if m] if args.metrics else None
     return report.table_lines(rows, report.select_metrics(runs, wanted), args.paper)
+
+
+def _command(argv: list[str]) -> str:
+    """The marker's command again, from a Pasted.argv."""
+    if argv and argv[0] == TUNED:
+        return f"{TUNED} {shlex.join(argv[1:])}"
+    return f"{COMMAND} {shlex.join(argv)}"
 
 
 def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
@@ -111,12 +125,12 @@ def check_file(path: Path, write: bool = False, root: Path = ROOT) -> list[str]:
             lines[pasted.start:pasted.stop] = fresh
             rewritten = True
             print(f"{name}:{pasted.start + 1}: rewrote the table of "
-                  f"{COMMAND} {shlex.join(pasted.argv)}", file=sys.stderr)
+                  f"{_command(pasted.argv)}", file=sys.stderr)
             continue
         k = next((j for j, (a, b) in enumerate(zip(old, fresh, strict=False)) if a != b),
                  min(len(old), len(fresh)))
         messages.append(
-            f"{name}:{pasted.start + k + 1}: the table of {COMMAND} {shlex.join(pasted.argv)} "
+            f"{name}:{pasted.start + k + 1}: the table of {_command(pasted.argv)} "
             f"differs from its records ({len(old)} pasted lines, {len(fresh)} rebuilt)\n"
             f"  pasted:  {old[k] if k < len(old) else '(nothing)'}\n"
             f"  rebuilt: {fresh[k] if k < len(fresh) else '(nothing)'}")

@@ -35,7 +35,7 @@ optuna = pytest.importorskip("optuna", minversion="5", reason="optuna >= 5 (pypr
 METHODS = ["tsrep", "tloss", "ts2vec", "tstcc", "incr_vae", "minirocket", "dtw_knn"]
 LEARNED = ["tsrep", "tloss", "ts2vec", "tstcc", "incr_vae"]
 # each method's own knobs, which its search space must hold (issue 36)
-KNOBS = {"tsrep": ["model.encoder.depth", "model.encoder.channels"],
+KNOBS = {"tsrep": ["model.encoder.depth", "model.encoder.channels", "model.bank.warmup_steps"],
          "tloss": ["model.encoder.depth", "model.encoder.channels"],
          "ts2vec": ["model.encoder.depth", "model.encoder.hidden_dim"],
          "tstcc": ["model.encoder.kernel_size", "model.encoder.out_dim"],
@@ -141,7 +141,8 @@ def test_every_method_has_its_knobs_and_the_same_budget():
         assert full.hydra.sweeper.sampler.seed == full.seed
         assert full.hydra.callbacks.search._target_ == "src.experiments.search.SearchCallback"
         assert set(KNOBS[method]) <= set(space), method
-        assert fixed == []
+        # a plain value is fixed for every trial: DTW's band needs aeon's engine
+        assert fixed == (["model.featurizer.engine=aeon"] if method == "dtw_knn" else [])
         budgets.add(full.hydra.sweeper.n_trials)
         if method in LEARNED:  # the training budget: one capped choice for all
             caps.add(full.hydra.sweeper.max_steps)
@@ -150,6 +151,29 @@ def test_every_method_has_its_knobs_and_the_same_budget():
             assert "trainer.max_steps" not in space  # nothing to train
         search.check_search(full, Path("/nonexistent"))  # objective and direction fit
     assert budgets == {20} and caps == {2000} and steps == {(250, 500, 1000, 2000)}
+    # TS-Rep's NN positive starts before the shortest trial ends, in every trial
+    _, space, _ = _space("tsrep")
+    assert "model.bank.warmup_epochs" not in space
+    assert max(space["model.bank.warmup_steps"].choices) < min(space["trainer.max_steps"].choices)
+
+
+@pytest.mark.parametrize("method", ["minirocket", "dtw_knn"])
+def test_every_choice_of_a_featurizer_space_builds(method):
+    """Each combination of a featurizer's choices (with the space's fixed values) builds its
+    model: the dtw_knn space once asked for a band of the numba engine, which computes full
+    DTW only, and every trial of the search failed."""
+    import itertools
+
+    from hydra.utils import instantiate
+
+    full, space, _ = _space(method)
+    params = OmegaConf.to_container(full.hydra.sweeper.params)
+    fixed = {k: v for k, v in params.items() if v is not None and "(" not in str(v)}
+    keys = sorted(space)
+    for values in itertools.product(*(space[k].choices for k in keys)):
+        cfg = compose_cfg([f"model={method}", *(f"{k}={v}" for k, v in fixed.items()),
+                           *(f"{k}={v}" for k, v in zip(keys, values, strict=True))])
+        instantiate(cfg.model.featurizer)
 
 
 def test_search_space_syntax_and_the_steps_cap():

@@ -14,4 +14,5 @@ hydra:
   sweeper:
     params:
       model.featurizer.window: choice(0.05, 0.1, 0.2, 0.5, 1.0)
+      model.featurizer.engine: aeon                # the numba engine is full DTW only (no band)
       trainer.max_steps: null                      # no training: no training budget

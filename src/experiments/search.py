@@ -288,9 +288,9 @@ class SearchCallback(Callback):
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             best, line = write_best(sweep_dir)
-        except SearchError as e:
-            print(f"search: {e}", flush=True)
-            return
+        except SearchError as e:  # every trial failed (or was pruned): not a success
+            raise SystemExit(f"error: search {sweep_dir}: {e} (each trial's failure is "
+                             "printed above; its run folder holds the log)") from None
         print(f"search: best trial {best.number} ({best.folder.name}): {best.objective} = "
               f"{best.value:.6g} on the validation split", flush=True)
         print(f"search: {sweep_dir / BEST_OVERRIDES}: {' '.join(line)}", flush=True)
