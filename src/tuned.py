@@ -1,7 +1,8 @@
 """The tuned comparison's command line (the library: src/experiments/tuned.py).
 
-    python -m src.tuned plan [--dataset D]                  # each search's picks; what is left
-    python -m src.tuned retrain [--dataset D] [--dry-run]   # retrain the picks not yet recorded
+    python -m src.tuned plan [--dataset D] [--method M]     # each search's picks; what is left
+    python -m src.tuned retrain [--dataset D] [--method M] [--dry-run]  # retrain what is not
+                                                            # recorded yet (5 seeds each)
     python -m src.tuned table --dataset D [--picks]         # the markdown table (docs/results.md)
 
 The searches themselves are ordinary searches, recorded in the `tuned_search` campaign:
@@ -33,10 +34,11 @@ def main(argv: list[str] | None = None) -> None:
     campaign = tuned.load(root)
     for p in campaign.problems:
         print(f"warning: {p}", file=sys.stderr)
-    picks = campaign.picks(args.dataset)
+    picks = campaign.picks(args.dataset, args.method)
     if not picks:
         raise SystemExit(f"error: no search trials recorded in {root}/{tuned.SEARCH_CAMPAIGN}"
-                         + (f" for dataset {args.dataset}" if args.dataset else ""))
+                         + (f" for dataset {args.dataset}" if args.dataset else "")
+                         + (f" for method {args.method}" if args.method else ""))
     todo = []
     for pick, tasks in tuned.distinct_picks(picks):
         done = len(campaign.retrained(pick))

@@ -179,9 +179,9 @@ class Campaign:
     defaults: list[dict[str, Any]]
     problems: list[str]
 
-    def picks(self, dataset: str | None = None) -> list[Pick]:
-        return [p for (d, _), s in sorted(self.searches.items()) if dataset in (None, d)
-                for p in pick_best(s)]
+    def picks(self, dataset: str | None = None, method: str | None = None) -> list[Pick]:
+        return [p for (d, m), s in sorted(self.searches.items())
+                if dataset in (None, d) and method in (None, m) for p in pick_best(s)]
 
     def retrained(self, pick: Pick) -> list[dict[str, Any]]:
         """The `tuned` records of the pick's line (one per seed)."""
@@ -322,6 +322,7 @@ def parser() -> argparse.ArgumentParser:
                    help="plan: each search's picks and what is retrained; retrain: run the "
                         "retrains not yet recorded; table: the markdown table of --dataset")
     p.add_argument("--dataset", default=None, help="one dataset (default: every searched one)")
+    p.add_argument("--method", default=None, help="plan / retrain: one method (default: all)")
     p.add_argument("--results", type=Path, default=None,
                    help="the records root (default: the project's results/)")
     p.add_argument("--outputs", type=Path, default=PROJECT_ROOT / "outputs",
