@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> None:
         print("\n".join(tuned.table_lines(rest, PROJECT_ROOT)))
         return
     root = args.results or tuned.results_root()
-    campaign = tuned.load(root)
+    campaign = tuned.load(root, args.search)
     for p in campaign.problems:
         print(f"warning: {p}", file=sys.stderr)
     picks = campaign.picks(args.dataset, args.method)

@@ -121,6 +121,9 @@ def test_a_retrain_record_is_matched_to_its_pick_and_the_table_is_built(tmp_path
     assert row[1] == "0.500 ± 0.141 (n=2)" and row[2] == "**0.800 ± 0.141** (n=2)"
     assert row[3] == "0.800 ± 0.000 (n=2)" and row[4] == "-"  # classification not retrained
     assert row[5:9] == ["2", "500", "0.4", "1.0"]  # trials, steps, search min, retrain min
+    picks_lines = tuned.picks_table(campaign, "d")
+    assert picks_lines[2:] == ["| tsrep | clusterability | 1 | 0.8000 | 1 of 2 | 2 |",
+                               "| tsrep | classification | 0 | 0.9000 | 1 of 2 | 0 |"]
     with pytest.raises(SystemExit, match="no search of dataset nope"):
         tuned.table_lines(["--dataset", "nope", "--results", str(root)])
 

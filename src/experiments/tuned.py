@@ -189,8 +189,9 @@ class Campaign:
         return [r for r in self.retrains if line_identity(r.get("overrides") or []) == want]
 
 
-def load(root: str | Path | None = None) -> Campaign:
-    """The campaign's records under root (default: the project's results/)."""
+def load(root: str | Path | None = None, search: str = SEARCH_CAMPAIGN) -> Campaign:
+    """The campaign's records under root (default: the project's results/); search: the
+    campaign holding the search trials."""
     root = Path(root) if root is not None else results_root()
     problems: list[str] = []
 
@@ -203,7 +204,7 @@ def load(root: str | Path | None = None) -> Campaign:
         return records
 
     defaults = [r for c in DEFAULT_CAMPAIGNS for r in read(c)]
-    return Campaign(searches(read(SEARCH_CAMPAIGN)), read(CAMPAIGN), defaults, problems)
+    return Campaign(searches(read(search)), read(CAMPAIGN), defaults, problems)
 
 
 # --- the default settings' runs ------------------------------------------------------------
@@ -297,11 +298,18 @@ def table(campaign: Campaign, dataset: str) -> list[str]:
 
 
 def picks_table(campaign: Campaign, dataset: str) -> list[str]:
-    """Which trial each task picked and its validation value, per method."""
-    lines = ["| method | task | trial | validation value | retrained seeds |", "|---|---|---|---|---|"]
+    """Which trial each task picked, its validation value, how many of the search's trials
+    reached that value too (a tie is broken by the lower trial number: a saturated
+    validation split cannot rank configurations), and the seeds retrained."""
+    lines = ["| method | task | trial | validation value | trials at that value | "
+             "retrained seeds |", "|---|---|---|---|---|---|"]
     for p in campaign.picks(dataset):
+        trials = campaign.searches[p.dataset, p.method].trials
+        tied = sum(1 for r in trials if r["metrics"].get("pruned_at_step") is None
+                   and _finite(r["metrics"].get(TASKS[p.task]))
+                   and abs(float(r["metrics"][TASKS[p.task]]) - p.value) < 1e-12)
         lines.append(f"| {p.method} | {p.task} | {p.trial} | {p.value:.4f} | "
-                     f"{len(campaign.retrained(p))} |")
+                     f"{tied} of {len(trials)} | {len(campaign.retrained(p))} |")
     return lines
 
 
@@ -331,6 +339,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="retrain: print the commands only")
     p.add_argument("--picks", action="store_true",
                    help="table: which trial each task picked, instead")
+    p.add_argument("--search", default=SEARCH_CAMPAIGN,
+                   help=f"the campaign of the search trials ({SEARCH_CAMPAIGN})")
     return p
 
 
@@ -341,8 +351,8 @@ def table_lines(argv: list[str], root: str | Path = PROJECT_ROOT) -> list[str]:
     if not args.dataset:
         raise SystemExit("error: python -m src.tuned table needs --dataset <name>")
     results = Path(root) / (args.results or "results")
-    campaign = load(results)
+    campaign = load(results, args.search)
     if not any(d == args.dataset for d, _ in campaign.searches):
         raise SystemExit(f"error: no search of dataset {args.dataset} is recorded in "
-                         f"{results / SEARCH_CAMPAIGN}")
+                         f"{results / args.search}")
     return (picks_table if args.picks else table)(campaign, args.dataset)
