@@ -28,7 +28,7 @@ from src.data.val_split import validation_split, with_validation
 from src.experiments import search
 from src.experiments.optuna_sweeper import StudySweeper, default_storage, parse_space
 from src.run.build import build_datamodule
-from tests.conftest import CONF, REPO, compose_cfg, multirun
+from tests.conftest import CONF, REPO, compose_cfg, multirun, train_cli
 
 optuna = pytest.importorskip("optuna", minversion="5", reason="optuna >= 5 (pyproject.toml)")
 
@@ -469,3 +469,14 @@ def test_no_pruner_means_no_pruning(tmp_path):
         trial = load_trial(storage, "s", bad.number, pruner)
         trial.report(0.1, 300)
         assert bool(trial.should_prune()) is prunes, pruner
+
+
+def test_a_search_whose_every_trial_failed_exits_1(tmp_path):
+    """A search with no trial value is a failure, not a silent success (the dtw_knn space once
+    failed every trial and the search still exited 0)."""
+    res = train_cli("-m", "hparams_search=dtw_knn", "dataset=basicmotions", "debug=tiny",
+                    "hydra.sweeper.n_trials=2", "model.featurizer.engine=numba",
+                    f"hydra.sweep.dir={tmp_path}")
+    assert res.returncode == 1
+    assert "no trial of this search has a value of its objective" in res.stderr
+    assert "the numba engine computes full DTW only" in res.stdout
