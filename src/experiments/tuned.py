@@ -307,7 +307,7 @@ def picks_table(campaign: Campaign, dataset: str) -> list[str]:
         trials = campaign.searches[p.dataset, p.method].trials
         tied = sum(1 for r in trials if r["metrics"].get("pruned_at_step") is None
                    and _finite(r["metrics"].get(TASKS[p.task]))
-                   and abs(float(r["metrics"][TASKS[p.task]]) - p.value) < 1e-12)
+                   and abs(float(r["metrics"][TASKS[p.task]]) - p.value) < 1e-9)
         lines.append(f"| {p.method} | {p.task} | {p.trial} | {p.value:.4f} | "
                      f"{tied} of {len(trials)} | {len(campaign.retrained(p))} |")
     return lines
