@@ -244,7 +244,7 @@ def _cell(s: tuple[float, float, int] | None, bold: bool = False) -> str:
     mean, std, n = s
     text = f"{mean:.3f}" if math.isnan(std) else f"{mean:.3f} ± {std:.3f}"
     text = f"**{text}**" if bold else text
-    return text if n == SEEDS or n == 1 else f"{text} (n={n})"
+    return text if n == SEEDS else f"{text} (n={n})"
 
 
 def task_columns(campaign: Campaign, dataset: str) -> list[str]:
