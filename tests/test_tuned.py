@@ -136,6 +136,9 @@ def test_search_retrain_table_round_trip(tmp_path, capsys):
               "model/encoder=tiny_cnn", "hparams.max_steps=2", "hydra.sweeper.n_trials=2",
               "hparams.pruner=null", "results=tuned_search", f"results_root={root}",
               f"hydra.sweep.dir={tmp_path / 'search'}"])
+    # the search's own best line is a configuration, not another record of its campaign
+    best_line = (tmp_path / "search" / "best_overrides.txt").read_text().split()
+    assert best_line[0] == "model=tsrep" and not any(o.startswith("results") for o in best_line)
     from src import tuned as cli
 
     cli.main(["retrain", "--results", str(root), "--outputs", str(out), "--seeds", "2"])

@@ -50,6 +50,8 @@ OPTUNA_RESULTS = "optimization_results.yaml"  # written by src.experiments.optun
 # Overrides of a trial that belong to the search, not to the configuration it found.
 SEARCH_KEYS = ("hparams_search", "hparams.", "hydra.", "dataset.val_fraction",
                "dataset.val_seed")
+# Overrides that name the records campaign of the search's trials
+RECORD_KEYS = ("results", "results_root")
 
 
 class SearchError(ConfigError):
@@ -218,14 +220,23 @@ def best_trial(trials: list[Trial]) -> Trial:
     return min(done, key=lambda t: (sign * t.value, t.number))
 
 
-def best_overrides(trial: Trial) -> list[str]:
-    """The trial's command-line overrides without the search's own (SEARCH_KEYS): model=<it>
-    first, then the dataset and every fixed override, then the found values. Run as
-    `python -m src.train <these>`: trained on the whole training set, scored on test."""
-    kept = [o for o in trial.overrides if not _split(o)[0].startswith(SEARCH_KEYS)]
-    if trial.model_choice and not any(_split(o)[0] == "model" for o in kept):
-        kept.insert(0, f"model={trial.model_choice}")
+def configuration(overrides: list[str], model_choice: str | None,
+                  drop: tuple[str, ...] = ()) -> list[str]:
+    """A trial's overrides as the configuration it found: without the search's own keys
+    (SEARCH_KEYS), the campaign it was recorded in (RECORD_KEYS: a retrain is not one of
+    the search's trials) and the keys in drop; model=<model_choice> first."""
+    kept = [o for o in overrides if not _split(o)[0].startswith(SEARCH_KEYS)
+            and _split(o)[0] not in (*RECORD_KEYS, *drop)]
+    if model_choice and not any(_split(o)[0] == "model" for o in kept):
+        kept.insert(0, f"model={model_choice}")
     return kept
+
+
+def best_overrides(trial: Trial) -> list[str]:
+    """The trial's configuration (`configuration`): model=<it> first, then the dataset and
+    every fixed override, then the found values. Run as `python -m src.train <these>`:
+    trained on the whole training set, scored on test."""
+    return configuration(trial.overrides, trial.model_choice)
 
 
 def write_best(sweep_dir: str | Path) -> tuple[Trial, list[str]]:

@@ -32,11 +32,12 @@ from src.evaluation.metrics import lower_is_better
 from src.experiments.records import (
     IDENTITY_IGNORED,
     campaign_file,
+    identity_overrides,
     override_key,
     read_records,
     results_root,
 )
-from src.experiments.search import SEARCH_KEYS
+from src.experiments.search import configuration
 from src.io.paths import PROJECT_ROOT
 
 SEARCH_CAMPAIGN = "tuned_search"
@@ -49,8 +50,6 @@ TASKS: dict[str, str] = {"clusterability": "cluster_test/nmi",
                          "classification": "classify/acc"}
 METHODS = ("tsrep", "tloss", "ts2vec", "tstcc", "incr_vae", "minirocket", "raw", "dtw_knn")
 LEARNED = ("tsrep", "tloss", "ts2vec", "tstcc", "incr_vae")
-# Overrides of a trial that are not part of the configuration it found, besides SEARCH_KEYS
-RUN_KEYS = ("results", "results_root", "seed")
 # Overrides a retrain adds that do not change its numbers (beside IDENTITY_IGNORED)
 RETRAIN_EXTRA = ("eval.plots",)
 
@@ -108,14 +107,10 @@ def method_of(record: dict[str, Any]) -> str:
 
 
 def config_line(record: dict[str, Any]) -> tuple[str, ...]:
-    """The trial's configuration as a `python -m src.train` override line: model=<method>
-    first, then its overrides without the search's keys, results, results_root and seed."""
-    kept = [o for o in record.get("overrides") or []
-            if not override_key(o).startswith(SEARCH_KEYS)
-            and override_key(o) not in RUN_KEYS]
-    if not any(override_key(o) == "model" for o in kept):
-        kept.insert(0, f"model={method_of(record)}")
-    return tuple(kept)
+    """The trial's configuration as a `python -m src.train` override line
+    (src.experiments.search.configuration, without seed: the retrain sweeps it)."""
+    return tuple(configuration(list(record.get("overrides") or []), method_of(record),
+                               drop=("seed",)))
 
 
 def searches(records: list[dict[str, Any]]) -> dict[tuple[str, str], Search]:
@@ -148,11 +143,9 @@ def pick_best(search: Search) -> list[Pick]:
 
 
 def line_identity(overrides: list[str] | tuple[str, ...]) -> tuple[str, ...]:
-    """An override line as a retrain's record is matched to it: without seed, Hydra's keys,
-    IDENTITY_IGNORED and RETRAIN_EXTRA, sorted."""
-    return tuple(sorted(o.lstrip("+") for o in overrides
-                        if override_key(o) not in (*IDENTITY_IGNORED, *RETRAIN_EXTRA, "seed")
-                        and not override_key(o).startswith("hydra")))
+    """An override line as a retrain's record is matched to it: the records' identity
+    (src.experiments.records.identity_overrides) without RETRAIN_EXTRA either."""
+    return identity_overrides([o for o in overrides if override_key(o) not in RETRAIN_EXTRA])
 
 
 def sweep_dir(pick: Pick, outputs: str | Path) -> Path:
