@@ -155,3 +155,33 @@ def test_search_retrain_table_round_trip(tmp_path, capsys):
     assert "0 retrains left" in capsys.readouterr().out
     assert json.loads((root / "tuned" / "runs.jsonl").read_text().splitlines()[0])["campaign"] \
         == "tuned"
+
+
+def test_a_default_row_falls_back_to_the_classification_campaigns_defaults(tmp_path):
+    """BorealTC's `methods` runs scored the train set only: a task none of them scored takes
+    the method's default settings from `classification` (TS-Rep: tsrep_l100, never the
+    L = 512 variant); a task they did score keeps them."""
+    root = tmp_path / "results"
+    append_record(root / "tuned_search" / "runs.jsonl",
+                  _trial("d", "tsrep", 0, {"cluster_test/nmi": 0.5, "classify/acc": 0.9}))
+    append_record(root / "methods" / "runs.jsonl", {
+        "campaign": "methods", "seed": 0, "choices": {"model": "tsrep"},
+        "overrides": ["model=tsrep", "experiment=paper_clustering", "dataset=d", "seed=0"],
+        "metrics": {"dataset": "d", "model": "tsrep", "cluster/nmi": 0.3,
+                    "classify/acc": 0.6}})
+    for choice, acc, nmi in (("tsrep_l100", 0.7, 0.4), ("tsrep_l512", 0.99, 0.99)):
+        append_record(root / "classification" / "runs.jsonl", {
+            "campaign": "classification", "seed": 0,
+            "choices": {"model": "tsrep", "classification": choice},
+            "overrides": [f"classification={choice}", "experiment=paper_classification",
+                          "dataset=d", "seed=0"],
+            "metrics": {"dataset": "d", "model": "tsrep", "cluster_test/nmi": nmi,
+                        "classify/acc": acc}})
+    campaign = tuned.load(root)
+    [nmi_run] = tuned.default_runs(campaign, "d", "tsrep", "cluster_test/nmi")
+    assert nmi_run["campaign"] == "classification" and nmi_run["metrics"]["cluster_test/nmi"] == 0.4
+    [acc_run] = tuned.default_runs(campaign, "d", "tsrep", "classify/acc")
+    assert acc_run["campaign"] == "methods"  # methods scored it: no fallback
+    assert tuned.default_runs(campaign, "d", "tloss", "cluster_test/nmi") == []
+    row = next(x for x in tuned.table(campaign, "d") if x.startswith("| tsrep |"))
+    assert row.strip("| ").split(" | ")[1:4:2] == ["0.400 (n=1)", "0.600 (n=1)"]

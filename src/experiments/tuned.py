@@ -207,19 +207,39 @@ def load(root: str | Path | None = None, search: str = SEARCH_CAMPAIGN) -> Campa
 DEFAULT_KEYS = ("experiment", "dataset", "model", "classification", "seed", *IDENTITY_IGNORED)
 
 
-def default_runs(campaign: Campaign, dataset: str, method: str) -> list[dict[str, Any]]:
+# a method's default settings in the `classification` campaign (conf/classification/):
+# the fallback where the `methods` runs did not score a task (BorealTC's paper_clustering
+# runs scored the train set only)
+DEFAULT_CLASSIFICATION = {"tsrep": "tsrep_l100", "minirocket": "minirocket",
+                          "dtw_knn": "dtw_knn"}
+
+
+def default_runs(campaign: Campaign, dataset: str, method: str,
+                 metric: str | None = None) -> list[dict[str, Any]]:
     """The default-settings records of a method on a dataset: models from `methods`
-    (paper_anomaly: every task scored), DTW-1NN from `classification`."""
-    wanted = "classification" if method == "dtw_knn" else "methods"
-    out = []
-    for r in campaign.defaults:
-        if r.get("campaign") != wanted or str(r["metrics"].get("dataset")) != dataset:
-            continue
-        if method_of(r) != method:
-            continue
-        if all(override_key(o) in DEFAULT_KEYS for o in r.get("overrides") or []):
-            out.append(r)
-    return out
+    (paper_anomaly: every task scored), DTW-1NN from `classification`. With `metric`, a
+    method none of whose `methods` runs scored it falls back to its default settings'
+    runs in `classification` (DEFAULT_CLASSIFICATION), where they have it."""
+    def runs(wanted: str, choice: str | None = None) -> list[dict[str, Any]]:
+        out = []
+        for r in campaign.defaults:
+            if r.get("campaign") != wanted or str(r["metrics"].get("dataset")) != dataset:
+                continue
+            if method_of(r) != method:
+                continue
+            if choice is not None and (r.get("choices") or {}).get("classification") != choice:
+                continue
+            if all(override_key(o) in DEFAULT_KEYS for o in r.get("overrides") or []):
+                out.append(r)
+        return out
+
+    if method == "dtw_knn":
+        return runs("classification")
+    found = runs("methods")
+    if metric is None or any(_finite(r["metrics"].get(metric)) for r in found):
+        return found
+    choice = DEFAULT_CLASSIFICATION.get(method)
+    return runs("classification", choice) if choice is not None else found
 
 
 def stats(records: list[dict[str, Any]], metric: str) -> tuple[float, float, int] | None:
@@ -256,7 +276,7 @@ def table(campaign: Campaign, dataset: str) -> list[str]:
     default: dict[tuple[str, str], tuple[float, float, int] | None] = {}
     for m in METHODS:
         for t in tasks:
-            default[m, t] = stats(default_runs(campaign, dataset, m), TASKS[t])
+            default[m, t] = stats(default_runs(campaign, dataset, m, TASKS[t]), TASKS[t])
             if m == "raw":  # nothing to tune: its default is its tuned row
                 tuned[m, t] = default[m, t]
             elif (m, t) in picks:
