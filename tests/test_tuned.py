@@ -159,8 +159,8 @@ def test_search_retrain_table_round_trip(tmp_path, capsys):
 
 def test_a_default_row_falls_back_to_the_classification_campaigns_defaults(tmp_path):
     """BorealTC's `methods` runs scored the train set only: a task none of them scored takes
-    the method's default settings from `classification` (TS-Rep: tsrep_l100, never the
-    L = 512 variant); a task they did score keeps them."""
+    the default settings' runs of `tuned_defaults`, else of `classification` (TS-Rep:
+    tsrep_l100, never the L = 512 variant); a task they did score keeps them."""
     root = tmp_path / "results"
     append_record(root / "tuned_search" / "runs.jsonl",
                   _trial("d", "tsrep", 0, {"cluster_test/nmi": 0.5, "classify/acc": 0.9}))
@@ -185,3 +185,10 @@ def test_a_default_row_falls_back_to_the_classification_campaigns_defaults(tmp_p
     assert tuned.default_runs(campaign, "d", "tloss", "cluster_test/nmi") == []
     row = next(x for x in tuned.table(campaign, "d") if x.startswith("| tsrep |"))
     assert row.strip("| ").split(" | ")[1:4:2] == ["0.400 (n=1)", "0.600 (n=1)"]
+    # default settings scored on test for this comparison come before classification's
+    append_record(root / "tuned_defaults" / "runs.jsonl", {
+        "campaign": "tuned_defaults", "seed": 0, "choices": {"model": "tsrep"},
+        "overrides": ["model=tsrep", "dataset=d", "seed=0", "results=tuned_defaults"],
+        "metrics": {"dataset": "d", "model": "tsrep", "cluster_test/nmi": 0.45}})
+    [nmi_run] = tuned.default_runs(tuned.load(root), "d", "tsrep", "cluster_test/nmi")
+    assert nmi_run["campaign"] == "tuned_defaults"

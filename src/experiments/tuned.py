@@ -5,7 +5,9 @@ read from the committed records alone:
 
 - `results/tuned_search/runs.jsonl`: one record per search trial (validation scores);
 - `results/tuned/runs.jsonl`: the retrains of the picked configurations (test scores);
-- `results/methods`, `results/classification`: the default settings' runs (test scores).
+- `results/methods`, `results/classification`: the default settings' runs (test scores);
+  `results/tuned_defaults`: default-settings runs scored on test for this comparison where
+  those campaigns did not score test (BorealTC's `methods` runs scored the train set only).
 
 One set of trials serves the three tasks. A search's trials are all scored on every task
 (clusterability: `cluster_test/nmi`, anomaly detection: `anomaly/auroc` where the dataset
@@ -42,7 +44,7 @@ from src.io.paths import PROJECT_ROOT
 
 SEARCH_CAMPAIGN = "tuned_search"
 CAMPAIGN = "tuned"
-DEFAULT_CAMPAIGNS = ("methods", "classification")
+DEFAULT_CAMPAIGNS = ("methods", "tuned_defaults", "classification")
 SEEDS = 5
 # task -> the metric its search objective is (validation) and its table reports (test)
 TASKS: dict[str, str] = {"clusterability": "cluster_test/nmi",
@@ -207,9 +209,8 @@ def load(root: str | Path | None = None, search: str = SEARCH_CAMPAIGN) -> Campa
 DEFAULT_KEYS = ("experiment", "dataset", "model", "classification", "seed", *IDENTITY_IGNORED)
 
 
-# a method's default settings in the `classification` campaign (conf/classification/):
-# the fallback where the `methods` runs did not score a task (BorealTC's paper_clustering
-# runs scored the train set only)
+# a method's default settings in the `classification` campaign (conf/classification/): the
+# last fallback where neither `methods` nor `tuned_defaults` scored a task
 DEFAULT_CLASSIFICATION = {"tsrep": "tsrep_l100", "minirocket": "minirocket",
                           "dtw_knn": "dtw_knn"}
 
@@ -218,8 +219,9 @@ def default_runs(campaign: Campaign, dataset: str, method: str,
                  metric: str | None = None) -> list[dict[str, Any]]:
     """The default-settings records of a method on a dataset: models from `methods`
     (paper_anomaly: every task scored), DTW-1NN from `classification`. With `metric`, a
-    method none of whose `methods` runs scored it falls back to its default settings'
-    runs in `classification` (DEFAULT_CLASSIFICATION), where they have it."""
+    method none of whose `methods` runs scored it takes the first campaign that did:
+    `tuned_defaults` (default settings scored on test for this comparison), then its default
+    configuration in `classification` (DEFAULT_CLASSIFICATION)."""
     def runs(wanted: str, choice: str | None = None) -> list[dict[str, Any]]:
         out = []
         for r in campaign.defaults:
@@ -236,10 +238,14 @@ def default_runs(campaign: Campaign, dataset: str, method: str,
     if method == "dtw_knn":
         return runs("classification")
     found = runs("methods")
-    if metric is None or any(_finite(r["metrics"].get(metric)) for r in found):
+    if metric is None:
         return found
     choice = DEFAULT_CLASSIFICATION.get(method)
-    return runs("classification", choice) if choice is not None else found
+    for candidate in (found, runs("tuned_defaults"),
+                      runs("classification", choice) if choice is not None else []):
+        if any(_finite(r["metrics"].get(metric)) for r in candidate):
+            return candidate
+    return found
 
 
 def stats(records: list[dict[str, Any]], metric: str) -> tuple[float, float, int] | None:
