@@ -211,15 +211,14 @@ DEFAULT_KEYS = ("experiment", "dataset", "model", "classification", "seed", *IDE
 
 # a method's default settings in the `classification` campaign (conf/classification/): the
 # last fallback where neither `methods` nor `tuned_defaults` scored a task
-DEFAULT_CLASSIFICATION = {"tsrep": "tsrep_l100", "minirocket": "minirocket",
-                          "dtw_knn": "dtw_knn"}
+DEFAULT_CLASSIFICATION = {"tsrep": "tsrep_l100", "minirocket": "minirocket"}
 
 
 def default_runs(campaign: Campaign, dataset: str, method: str,
-                 metric: str | None = None) -> list[dict[str, Any]]:
+                 metric: str) -> list[dict[str, Any]]:
     """The default-settings records of a method on a dataset: models from `methods`
-    (paper_anomaly: every task scored), DTW-1NN from `classification`. With `metric`, a
-    method none of whose `methods` runs scored it takes the first campaign that did:
+    (paper_anomaly: every task scored), DTW-1NN from `classification`. A method none of
+    whose `methods` runs scored `metric` takes the first campaign that did:
     `tuned_defaults` (default settings scored on test for this comparison), then its default
     configuration in `classification` (DEFAULT_CLASSIFICATION)."""
     def runs(wanted: str, choice: str | None = None) -> list[dict[str, Any]]:
@@ -238,8 +237,6 @@ def default_runs(campaign: Campaign, dataset: str, method: str,
     if method == "dtw_knn":
         return runs("classification")
     found = runs("methods")
-    if metric is None:
-        return found
     choice = DEFAULT_CLASSIFICATION.get(method)
     for candidate in (found, runs("tuned_defaults"),
                       runs("classification", choice) if choice is not None else []):
